@@ -1,0 +1,12 @@
+"""SimPy actors of uavbs-des, built on the pure models of :mod:`uavbs_des`.
+
+* :mod:`actors.world` -- one episode: wires the actors together and answers "who serves whom".
+* :mod:`actors.uav` -- a UAV-BS agent process driven by a pluggable policy.
+* :mod:`actors.battery` -- a battery drained at the propulsion power.
+* :mod:`actors.broadcast` -- the lossy, delayed, bit-counted channel between UAVs.
+* :mod:`actors.devices` -- ground devices; mobile ones wake once per movement leg.
+* :mod:`actors.monitor` -- the network samples (connected fraction, fairness, area).
+* :mod:`actors.timing` -- the event ordering shared by the actors.
+
+This package imports only the models of :mod:`uavbs_des`, never its front (run API, CLI).
+"""

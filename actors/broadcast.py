@@ -1,0 +1,196 @@
+"""The broadcast channel between UAV agents: delay, loss and bit cost of every message.
+
+A UAV broadcasts its connection score; the channel makes one copy per neighbour within range
+(a :mod:`networkx` graph of the live UAVs), and each copy is lost with some probability (i.i.d.
+or bursty Gilbert-Elliott per link, plus any regional impairment) or delivered after a fixed
+plus uniform random delay -- delivery is a SimPy timeout with a callback, the pattern of SimPy's
+``latency.py`` example. Each copy costs E bits, so an agent's broadcast per step costs at most
+(N - 1) x E bits. A copy that reaches a UAV no longer flying is counted lost (receiver gone),
+so that delivered + lost = sent once the episode is over.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import partial
+from typing import TYPE_CHECKING
+
+import numpy as np
+import simpy
+
+if TYPE_CHECKING:
+    from actors.world import World
+
+
+@dataclass(frozen=True)
+class BroadcastParams:
+    """Channel parameters (see the ``broadcast.*`` scenario keys).
+
+    Attributes:
+        message_bits: E, bits of one copy.
+        delay_s: Fixed one-way delay (s).
+        delay_jitter_s: Extra delay uniform in [0, jitter] per copy (s).
+        loss_probability: Loss probability of a copy (of the good state for GE).
+        loss_model: ``iid`` or ``gilbert_elliott``.
+        ge_p_good_to_bad, ge_p_bad_to_good: GE transition probabilities per copy on a link.
+        ge_loss_bad: Loss probability in the GE bad state.
+        range_m: Largest UAV-to-UAV distance of a link (m).
+    """
+
+    message_bits: int
+    delay_s: float = 0.0
+    delay_jitter_s: float = 0.0
+    loss_probability: float = 0.0
+    loss_model: str = "iid"
+    ge_p_good_to_bad: float = 0.05
+    ge_p_bad_to_good: float = 0.5
+    ge_loss_bad: float = 1.0
+    range_m: float = math.inf
+
+
+@dataclass(frozen=True)
+class Impairment:
+    """Extra loss and delay for copies sent or received inside a region, during a window.
+
+    Attributes:
+        start_s, end_s: Active window (s, simulation time).
+        extra_loss: Added loss probability, combined as 1 - (1 - p)(1 - extra).
+        extra_delay_s: Added delay (s).
+        center_m: (x, y) of the region (m), or None for everywhere.
+        radius_m: Radius of the region (m).
+    """
+
+    start_s: float
+    end_s: float
+    extra_loss: float = 1.0
+    extra_delay_s: float = 0.0
+    center_m: tuple[float, float] | None = None
+    radius_m: float = math.inf
+
+    def covers(self, now: float, xy: np.ndarray) -> bool:
+        if not self.start_s <= now < self.end_s:
+            return False
+        if self.center_m is None:
+            return True
+        return math.hypot(xy[0] - self.center_m[0], xy[1] - self.center_m[1]) <= self.radius_m
+
+
+class Inbox:
+    """What one UAV has received: the latest score of each other UAV and when it was sent."""
+
+    def __init__(self, n_uavs: int) -> None:
+        self.score = np.full(n_uavs, np.nan)
+        self.sent_s = np.full(n_uavs, np.nan)
+
+    def receive(self, sender: int, score: float, sent_s: float) -> None:
+        # Keep the newest information: a copy overtaken by a later one (jitter) is stale.
+        if not self.sent_s[sender] >= sent_s:
+            self.score[sender] = score
+            self.sent_s[sender] = sent_s
+
+    def view(self, now: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(scores, ages in s) as of ``now``; NaN where nothing fresh enough was received."""
+        age = now - self.sent_s
+        score = np.where(age <= max_age_s, self.score, np.nan)
+        return score, np.where(np.isnan(score), np.nan, age)
+
+
+class BroadcastChannel:
+    """The channel actor of one episode.
+
+    Attributes:
+        sent, delivered, lost, lost_receiver_gone, bits: Per-sender counters (copies; bits).
+        max_bits_per_agent_step: Largest bit cost of one agent's broadcast in one step.
+        trace: Every copy as (sent_s, sender, receiver, step, bits, outcome, arrival_s) when
+            tracing is on, else None.
+    """
+
+    def __init__(
+        self, world: World, params: BroadcastParams, rng: np.random.Generator, trace: bool = False
+    ) -> None:
+        self.world = world
+        self.env: simpy.Environment = world.env
+        self.p = params
+        self.rng = rng
+        n = world.n_uavs
+        self.sent = np.zeros(n, dtype=np.int64)
+        self.delivered = np.zeros(n, dtype=np.int64)
+        self.lost = np.zeros(n, dtype=np.int64)
+        self.lost_receiver_gone = np.zeros(n, dtype=np.int64)
+        self.bits = np.zeros(n, dtype=np.int64)
+        self.max_bits_per_agent_step = 0
+        self.impairments: list[Impairment] = []
+        self._ge_bad = np.zeros((n, n), dtype=bool)
+        self.trace: list[tuple] | None = [] if trace else None
+
+    @property
+    def bit_budget(self) -> int:
+        """(N - 1) x E: most bits one agent may spend on one step's broadcast."""
+        return (self.world.n_uavs - 1) * self.p.message_bits
+
+    def impair(self, impairment: Impairment) -> None:
+        """Add a regional or global impairment (jamming, blackout) from now on."""
+        self.impairments.append(impairment)
+
+    def broadcast(self, sender: int, score: int, step: int) -> int:
+        """Send ``score`` from ``sender`` to every neighbour in range; returns the copies sent."""
+        now = self.env.now
+        receivers = list(self.world.neighbour_graph().neighbors(sender))
+        k = len(receivers)
+        if k == 0:
+            return 0
+        bits = k * self.p.message_bits
+        assert bits <= self.bit_budget  # a graph of N nodes gives at most N - 1 neighbours
+        self.sent[sender] += k
+        self.bits[sender] += bits
+        self.max_bits_per_agent_step = max(self.max_bits_per_agent_step, bits)
+        u = self.rng.random((2, k))  # loss draw, jitter draw: a fixed use of the stream per copy
+        xy = self.world.uav_xy_now()
+        for j, r in enumerate(receivers):
+            p_loss = self._loss_probability(sender, r)
+            delay = self.p.delay_s + self.p.delay_jitter_s * u[1, j]
+            for imp in self.impairments:
+                if imp.covers(now, xy[sender]) or imp.covers(now, xy[r]):
+                    p_loss = 1.0 - (1.0 - p_loss) * (1.0 - imp.extra_loss)
+                    delay += imp.extra_delay_s
+            if u[0, j] < p_loss:
+                self.lost[sender] += 1
+                self._log(now, sender, r, step, "lost", math.nan)
+                continue
+            ev = simpy.Timeout(self.env, delay)
+            ev.callbacks.append(partial(self._arrive, sender, r, score, now, step))
+        return k
+
+    def _loss_probability(self, sender: int, receiver: int) -> float:
+        if self.p.loss_model == "iid":
+            return self.p.loss_probability
+        bad = self._ge_bad[sender, receiver]
+        flip = self.p.ge_p_bad_to_good if bad else self.p.ge_p_good_to_bad
+        if self.rng.random() < flip:
+            bad = not bad
+            self._ge_bad[sender, receiver] = bad
+        return self.p.ge_loss_bad if bad else self.p.loss_probability
+
+    def _arrive(self, sender: int, r: int, score: int, sent_s: float, step: int, _ev) -> None:
+        uav = self.world.uavs[r]
+        if uav.active:
+            uav.inbox.receive(sender, score, sent_s)
+            self.delivered[sender] += 1
+            self._log(sent_s, sender, r, step, "delivered", self.env.now)
+        else:
+            self.lost[sender] += 1
+            self.lost_receiver_gone[sender] += 1
+            self._log(sent_s, sender, r, step, "receiver_gone", self.env.now)
+
+    def close(self) -> None:
+        """End of episode: copies still in flight can reach nobody, so they count as lost."""
+        in_flight = self.sent - self.delivered - self.lost
+        self.lost += in_flight
+        self.lost_receiver_gone += in_flight
+
+    def _log(self, sent_s, sender, receiver, step, outcome, arrival_s) -> None:
+        if self.trace is not None:
+            self.trace.append(
+                (sent_s, sender, receiver, step, self.p.message_bits, outcome, arrival_s)
+            )

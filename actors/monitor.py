@@ -1,0 +1,57 @@
+"""Periodic network samples: connected fraction, Jain's fairness and area covered."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from actors.timing import Late
+from uavbs_des.channel import area_covered_km2, coverage_grid
+from uavbs_des.metrics import connected_fraction, jain_fairness
+
+if TYPE_CHECKING:
+    from actors.world import World
+
+
+@dataclass
+class Samples:
+    """Network samples of one episode, one entry per sampling instant."""
+
+    time_s: list[float] = field(default_factory=list)
+    connected_fraction: list[float] = field(default_factory=list)
+    fairness: list[float] = field(default_factory=list)
+    area_km2: list[float] = field(default_factory=list)
+    live_uavs: list[int] = field(default_factory=list)
+
+
+class Monitor:
+    """Samples the network every ``period_s`` while any UAV is flying.
+
+    Samples are taken in the late phase of their instant, so deaths and moves of that instant
+    are included. Fairness is Jain's index over all the run's UAVs (one that left serves 0).
+    """
+
+    def __init__(self, world: World, period_s: float, area_cell_m: float) -> None:
+        self.world = world
+        self.period_s = period_s
+        self.grid, self.cell_km2 = coverage_grid(world.width_m, world.height_m, area_cell_m)
+        self.samples = Samples()
+        self.process = world.env.process(self._run())
+
+    def sample(self) -> None:
+        w, s = self.world, self.samples
+        serving = w.association()
+        s.time_s.append(w.env.now)
+        s.connected_fraction.append(connected_fraction(serving))
+        s.fairness.append(jain_fairness(w.scores()))
+        s.area_km2.append(area_covered_km2(self.grid, self.cell_km2, w.live_xyz(), w.radio))
+        s.live_uavs.append(int(w.active_mask().sum()))
+
+    def _run(self):
+        env = self.world.env
+        while True:
+            yield Late(env)
+            if not self.world.any_active():
+                return
+            self.sample()
+            yield env.timeout(self.period_s)

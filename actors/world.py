@@ -1,0 +1,250 @@
+"""One episode of the simulation: the actors, wired together from a scenario.
+
+The world owns the shared state every actor reads -- UAV legs, device legs, who is flying --
+and answers the association ("who serves whom") on demand, vectorised over devices x UAVs and
+cached per (instant, membership version): legs are continuous, so only a UAV leaving or
+devices being added change the answer at a given instant.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import networkx as nx
+import numpy as np
+import simpy
+
+from actors.battery import Battery
+from actors.broadcast import BroadcastChannel, BroadcastParams
+from actors.devices import DeviceField, MobilityParams
+from actors.monitor import Monitor
+from actors.uav import UAV
+from uavbs_des.channel import RadioParams, associate, connection_scores
+from uavbs_des.config import Scenario
+from uavbs_des.energy import RotorcraftParams, propulsion_power
+from uavbs_des.placement import place_devices
+from uavbs_des.policy import Policy
+from uavbs_des.streams import stream
+
+
+def radio_params(s: Scenario) -> RadioParams:
+    """The radio model of a scenario."""
+    return RadioParams(
+        tx_power_w=s["channel.tx_power_w"],
+        attenuation_db=s["channel.attenuation_db"],
+        path_loss_exponent=s["channel.path_loss_exponent"],
+        noise_w=10.0 ** (s["channel.noise_dbm"] / 10.0) / 1000.0,
+        sinr_threshold_db=s["channel.sinr_threshold_db"],
+        max_devices=s["uavs.max_devices"],
+    )
+
+
+def rotor_params(s: Scenario) -> RotorcraftParams:
+    """The propulsion model of a scenario."""
+    return RotorcraftParams(**{f: s[f"energy.{f}"] for f in RotorcraftParams.__dataclass_fields__})
+
+
+def broadcast_params(s: Scenario) -> BroadcastParams:
+    """The channel model of a scenario."""
+    return BroadcastParams(**{f: s[f"broadcast.{f}"] for f in BroadcastParams.__dataclass_fields__})
+
+
+def mobility_params(s: Scenario) -> MobilityParams:
+    return MobilityParams(
+        model=s["devices.mobility"],
+        speed_min_mps=s["devices.speed_min_mps"],
+        speed_max_mps=s["devices.speed_max_mps"],
+        leg_s=s["devices.leg_s"],
+        pause_max_s=s["devices.pause_max_s"],
+    )
+
+
+def start_positions(s: Scenario) -> np.ndarray:
+    """Start (x, y, h) of every UAV (m): the scenario's, then evenly spaced on the south border."""
+    n = s["uavs.count"]
+    given = s["uavs.start_positions_m"][:n]
+    spread = [
+        [(j + 0.5) * s["area.width_m"] / n, 0.0, s["uavs.altitude_min_m"]]
+        for j in range(len(given), n)
+    ]
+    return np.array(given + spread, dtype=float).reshape(n, 3)
+
+
+def initial_devices(s: Scenario, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(static, mobile) initial device positions (m); the same in every episode of a run."""
+    n_static, n_mobile = s["devices.static"], s["devices.mobile"]
+    xy = place_devices(
+        stream(seed, "placement"),
+        n_static + n_mobile,
+        s["area.width_m"],
+        s["area.height_m"],
+        s["devices.placement"],
+        s["devices.quadrant_weights"],
+        s["devices.clusters"],
+        s["devices.cluster_sigma_m"],
+    )
+    return xy[:n_static], xy[n_static:]
+
+
+class World:
+    """The actors of one episode.
+
+    Args:
+        scenario: The validated scenario.
+        seed: The run seed; every actor's stream is derived from (seed, its key, episode).
+        episode: Index of the episode in the run.
+        policies: One policy per UAV, kept by the caller across episodes.
+        trace_messages: Keep a trace of every message copy.
+
+    Attributes:
+        env: The SimPy environment (time in s).
+        uavs: The UAV actors.
+        devices: The ground devices.
+        channel: The broadcast channel.
+        monitor: The network sampler.
+        deaths: (agent, time_s, cause) of every UAV that died, in order.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int,
+        episode: int,
+        policies: Sequence[Policy],
+        trace_messages: bool = False,
+    ) -> None:
+        s = scenario
+        self.scenario, self.seed, self.episode = s, seed, episode
+        self.env = simpy.Environment()
+        self.n_uavs = s["uavs.count"]
+        if len(policies) != self.n_uavs:
+            raise ValueError(f"need {self.n_uavs} policies, got {len(policies)}")
+        self.width_m, self.height_m = s["area.width_m"], s["area.height_m"]
+        self.lower = np.array([0.0, 0.0, s["uavs.altitude_min_m"]])
+        self.upper = np.array([self.width_m, self.height_m, s["uavs.altitude_max_m"]])
+        self.horizontal_step_m = s["uavs.step_m"]
+        self.vertical_step_m = s["uavs.vertical_step_m"]
+        self.speed_mps = s["uavs.speed_mps"]
+        self.decision_period_s = s["uavs.decision_period_s"]
+        self.max_steps = s["learning.max_steps"]
+        self.broadcast_period_steps = s["broadcast.period_steps"]
+        self.max_age_s = s["broadcast.max_age_s"]
+        self.radio = radio_params(s)
+        rotor = rotor_params(s)
+        self.power_move_w = float(propulsion_power(self.speed_mps, rotor))
+        self.power_hover_w = float(propulsion_power(0.0, rotor))
+        self.version = 0
+        self.deaths: list[tuple[int, float, str]] = []
+        self._assoc_key: tuple[float, int, int] | None = None
+        self._serving = np.zeros(0, dtype=np.int64)
+        self._scores = np.zeros(self.n_uavs, dtype=np.int64)
+        self._graph_key: tuple[float, int] | None = None
+        self._graph = nx.Graph()
+
+        # UAV legs: position p0 at time t0, constant velocity.
+        self._uav_p0 = start_positions(s)
+        self._uav_vel = np.zeros((self.n_uavs, 3))
+        self._uav_t0 = np.zeros(self.n_uavs)
+        self._active = np.ones(self.n_uavs, dtype=bool)
+
+        self.devices = DeviceField(self.env, self.width_m, self.height_m)
+        static_xy, mobile_xy = initial_devices(s, seed)
+        self.devices.add(static_xy)
+        if len(mobile_xy):
+            rngs = [stream(seed, "device", i, "mobility", episode) for i in range(len(mobile_xy))]
+            self.devices.add(mobile_xy, mobility_params(s), rngs)
+
+        self.channel = BroadcastChannel(
+            self, broadcast_params(s), stream(seed, "channel", episode), trace_messages
+        )
+        jitter = s["uavs.start_jitter_s"]
+        self.uavs: list[UAV] = []
+        for j in range(self.n_uavs):
+            delay = (
+                jitter * stream(seed, "uav", j, "start", episode).random() if jitter > 0 else 0.0
+            )
+            self.uavs.append(UAV(self, j, policies[j], Battery(s["uavs.battery_j"]), delay))
+        self.monitor = Monitor(self, s["metrics.sample_period_s"], s["metrics.area_cell_m"])
+        self.done = simpy.AllOf(self.env, [u.process for u in self.uavs])
+
+    # --- running ------------------------------------------------------------------------
+
+    def run(self) -> None:
+        """Run the episode until every UAV has left (died or made its last step)."""
+        self.env.run(until=self.done)
+        self.channel.close()
+
+    def run_until(self, time_s: float) -> None:
+        """Advance the episode to ``time_s`` (s), for stepping it from outside."""
+        self.env.run(until=time_s)
+
+    # --- UAV state ----------------------------------------------------------------------
+
+    def uav_xyz_now(self) -> np.ndarray:
+        """(x, y, h) of every UAV now (m), shape (N, 3); a UAV that left stays where it was."""
+        return self._uav_p0 + self._uav_vel * (self.env.now - self._uav_t0)[:, None]
+
+    def uav_xy_now(self) -> np.ndarray:
+        return self.uav_xyz_now()[:, :2]
+
+    def uav_position(self, j: int) -> np.ndarray:
+        return self._uav_p0[j] + self._uav_vel[j] * (self.env.now - self._uav_t0[j])
+
+    def set_uav_leg(self, j: int, pos: np.ndarray, vel: np.ndarray) -> None:
+        """UAV ``j`` starts a straight leg now at ``pos`` (m) with velocity ``vel`` (m/s)."""
+        self._uav_p0[j] = pos
+        self._uav_vel[j] = vel
+        self._uav_t0[j] = self.env.now
+
+    def active_mask(self) -> np.ndarray:
+        """Which UAVs are still flying (a copy)."""
+        return self._active.copy()
+
+    def any_active(self) -> bool:
+        return bool(self._active.any())
+
+    def live_xyz(self) -> np.ndarray:
+        return self.uav_xyz_now()[self._active]
+
+    def uav_left(self, j: int, cause: str) -> None:
+        """Called by UAV ``j`` as it leaves; ``cause`` is empty after its last step."""
+        self.set_uav_leg(j, self.uav_position(j), np.zeros(3))
+        self._active[j] = False
+        self.version += 1
+        if cause:
+            self.deaths.append((j, self.env.now, cause))
+
+    # --- shared views -------------------------------------------------------------------
+
+    def association(self) -> np.ndarray:
+        """Serving UAV index (global) of every device now, -1 if unserved; cached."""
+        key = (self.env.now, self.version, self.devices.version)
+        if key != self._assoc_key:
+            live = np.flatnonzero(self._active)
+            local = associate(self.devices.positions(), self.uav_xyz_now()[live], self.radio)
+            self._serving = np.where(local >= 0, live[np.clip(local, 0, None)], -1)
+            self._scores = connection_scores(self._serving, self.n_uavs)
+            self._assoc_key = key
+        return self._serving
+
+    def scores(self) -> np.ndarray:
+        """C_j of every UAV now (0 for one that left), shape (N,)."""
+        self.association()
+        return self._scores
+
+    def neighbour_graph(self) -> nx.Graph:
+        """Graph of the flying UAVs now, an edge where two are within broadcast range."""
+        key = (self.env.now, self.version)
+        if key != self._graph_key:
+            g = nx.Graph()
+            live = np.flatnonzero(self._active)
+            g.add_nodes_from(live.tolist())
+            xyz = self.uav_xyz_now()
+            rng_m = self.channel.p.range_m
+            for a_i, a in enumerate(live):
+                for b in live[a_i + 1 :]:
+                    if math.dist(xyz[a], xyz[b]) <= rng_m:
+                        g.add_edge(int(a), int(b))
+            self._graph, self._graph_key = g, key
+        return self._graph

@@ -1,0 +1,139 @@
+"""Downlink SINR, device association and ground coverage (paper Eqs. 1-2).
+
+    gamma_ij = eta P d_ij^-alpha / (sum_{z != j} eta P d_iz^-alpha + sigma^2),
+    d_ij = sqrt(dx^2 + dy^2 + h_j^2)                       (LOS is guaranteed)
+
+A device is served by the UAV of strongest SINR if that SINR is >= gamma_th; a UAV serves at
+most ``cap`` devices and, when more want it, keeps those of strongest SINR (the rest are not
+served). Ties in SINR go to the lower UAV index, so a device equidistant from two UAVs is
+served (the authors' code served it by neither).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+UNSERVED = -1
+
+
+@dataclass(frozen=True)
+class RadioParams:
+    """Radio parameters of every UAV-BS.
+
+    Attributes:
+        tx_power_w: P, transmit power (W).
+        attenuation_db: eta, attenuation at 1 m (dB, <= 0 typically).
+        path_loss_exponent: alpha (dimensionless).
+        noise_w: sigma^2, noise power at the receiver (W).
+        sinr_threshold_db: gamma_th (dB).
+        max_devices: Most devices one UAV serves at once.
+    """
+
+    tx_power_w: float
+    attenuation_db: float
+    path_loss_exponent: float
+    noise_w: float
+    sinr_threshold_db: float
+    max_devices: int
+
+    @property
+    def gain_w(self) -> float:
+        """eta * P (W at 1 m)."""
+        return 10.0 ** (self.attenuation_db / 10.0) * self.tx_power_w
+
+    @property
+    def threshold(self) -> float:
+        """gamma_th as a linear ratio."""
+        return 10.0 ** (self.sinr_threshold_db / 10.0)
+
+
+def received_power(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> np.ndarray:
+    """Received power (W) at each ground point from each UAV, shape (M, N)."""
+    dx = ground_xy[:, 0:1] - uav_xyz[None, :, 0]
+    dy = ground_xy[:, 1:2] - uav_xyz[None, :, 1]
+    d2 = dx * dx + dy * dy + uav_xyz[None, :, 2] ** 2
+    half = radio.path_loss_exponent / 2.0
+    # d^-alpha = (d^2)^-(alpha/2); alpha = 2 (free space) is the common case and a division.
+    return radio.gain_w / d2 if half == 1.0 else radio.gain_w * d2**-half
+
+
+def sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> np.ndarray:
+    """Linear SINR of every ground point from every UAV, shape (M, N).
+
+    Every UAV in ``uav_xyz`` interferes with every other (chi_int = all other live UAVs).
+    """
+    rx = received_power(ground_xy, uav_xyz, radio)
+    total = rx.sum(axis=1, keepdims=True)
+    return rx / (total - rx + radio.noise_w)
+
+
+def associate(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> np.ndarray:
+    """Serving UAV of every device, or ``UNSERVED`` (-1).
+
+    Args:
+        ground_xy: Device positions (m), shape (M, 2).
+        uav_xyz: Positions of the live UAVs (m), shape (N, 3); N may be 0.
+        radio: Radio parameters, including the threshold and the per-UAV cap.
+
+    Returns:
+        Integer array of shape (M,): index into ``uav_xyz`` or -1.
+    """
+    m, n = len(ground_xy), len(uav_xyz)
+    if n == 0 or m == 0:
+        return np.full(m, UNSERVED, dtype=np.int64)
+    g = sinr(ground_xy, uav_xyz, radio)
+    best = g.argmax(axis=1)
+    best_g = g[np.arange(m), best]
+    serving = np.where(best_g >= radio.threshold, best, UNSERVED)
+    counts = np.bincount(serving[serving >= 0], minlength=n)
+    if counts.max(initial=0) > radio.max_devices:
+        serving = _apply_cap(serving, best_g, n, radio.max_devices)
+    return serving
+
+
+def _apply_cap(serving: np.ndarray, best_g: np.ndarray, n: int, cap: int) -> np.ndarray:
+    """Keep, for each UAV, the ``cap`` devices of strongest SINR; the others go unserved."""
+    serving = serving.copy()
+    # Sort by UAV, then by decreasing SINR (stable, so equal SINRs keep device order).
+    order = np.lexsort((-best_g, serving))
+    s_sorted = serving[order]
+    first = np.searchsorted(s_sorted, np.arange(n))
+    rank = np.arange(len(order)) - first[np.clip(s_sorted, 0, None)]
+    drop = order[(s_sorted >= 0) & (rank >= cap)]
+    serving[drop] = UNSERVED
+    return serving
+
+
+def connection_scores(serving: np.ndarray, n_uavs: int) -> np.ndarray:
+    """C_j, the number of devices each UAV serves (Eq. 2), shape (n_uavs,)."""
+    return np.bincount(serving[serving >= 0], minlength=n_uavs)
+
+
+def coverage_grid(width_m: float, height_m: float, cell_m: float) -> tuple[np.ndarray, float]:
+    """Cell centres of a raster of the area and the area of one cell.
+
+    Returns:
+        (centres of shape (K, 2) in m, cell area in km^2).
+    """
+    nx_ = max(1, int(round(width_m / cell_m)))
+    ny_ = max(1, int(round(height_m / cell_m)))
+    cx = (np.arange(nx_) + 0.5) * (width_m / nx_)
+    cy = (np.arange(ny_) + 0.5) * (height_m / ny_)
+    xx, yy = np.meshgrid(cx, cy, indexing="xy")
+    cell_km2 = (width_m / nx_) * (height_m / ny_) / 1e6
+    return np.column_stack([xx.ravel(), yy.ravel()]), cell_km2
+
+
+def area_covered_km2(
+    grid_xy: np.ndarray, cell_km2: float, uav_xyz: np.ndarray, radio: RadioParams
+) -> float:
+    """Ground area (km^2) whose best SINR is >= gamma_th, estimated on a raster.
+
+    The per-UAV cap does not shrink coverage: it is a property of the signal, not of the load.
+    """
+    if len(uav_xyz) == 0:
+        return 0.0
+    best = sinr(grid_xy, uav_xyz, radio).max(axis=1)
+    return float(np.count_nonzero(best >= radio.threshold)) * cell_km2

@@ -1,0 +1,427 @@
+"""Scenario schema, loading, ``--set`` overrides and validation.
+
+A scenario is a TOML file whose tables mirror the dotted keys of :data:`SCHEMA`
+(``[uavs] count = 4`` is ``uavs.count``). Every key has a default, so a file states only what
+it changes; every value is checked for type and range, and every error names the file and key
+in one line (:class:`ScenarioError`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from uavbs_des import constants as C
+from uavbs_des.placement import PLACEMENTS
+from uavbs_des.qlearning import EPSILON_SCHEDULES
+
+METHODS = ("dqlsi",)
+MOBILITY_MODELS = ("random_walk", "random_waypoint")
+LOSS_MODELS = ("iid", "gilbert_elliott")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; ``str()`` is the one-line message for the user."""
+
+    def __init__(self, source: str, key: str | None, message: str) -> None:
+        self.source, self.key = source, key
+        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+
+
+# --- value checkers: each returns the normalised value or raises ValueError(allowed) ---------
+
+
+def _num(kind: type, lo: float | None, hi: float | None, lo_open: bool, hi_open: bool):
+    def describe() -> str:
+        name = "an integer" if kind is int else "a number"
+        parts = []
+        if lo is not None:
+            parts.append(f"{'>' if lo_open else '>='} {lo:g}")
+        if hi is not None:
+            parts.append(f"{'<' if hi_open else '<='} {hi:g}")
+        return f"{name} {' and '.join(parts)}".strip()
+
+    def check(v: Any) -> Any:
+        ok_type = isinstance(v, int) if kind is int else isinstance(v, (int, float))
+        if isinstance(v, bool) or not ok_type:
+            raise ValueError(describe())
+        if kind is float:
+            v = float(v)
+            if math.isnan(v):
+                raise ValueError(describe())
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise ValueError(describe())
+        if hi is not None and (v >= hi if hi_open else v > hi):
+            raise ValueError(describe())
+        return v
+
+    check.describe = describe  # type: ignore[attr-defined]
+    return check
+
+
+def integer(lo: int | None = None, hi: int | None = None):
+    return _num(int, lo, hi, False, False)
+
+
+def number(lo: float | None = None, hi: float | None = None, lo_open=False, hi_open=False):
+    return _num(float, lo, hi, lo_open, hi_open)
+
+
+def choice(*allowed: str):
+    def check(v: Any) -> str:
+        if not isinstance(v, str) or v not in allowed:
+            raise ValueError(f"one of {', '.join(repr(a) for a in allowed)}")
+        return v
+
+    return check
+
+
+def text(v: Any) -> str:
+    if not isinstance(v, str):
+        raise ValueError("a string")
+    return v
+
+
+def boolean(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ValueError("true or false")
+    return v
+
+
+def numbers(length: int | None = None, lo: float | None = None, increasing: bool = False):
+    item = number(lo)
+
+    def check(v: Any) -> list[float]:
+        what = f"a list of {length if length else 'any number of'} numbers" + (
+            f" >= {lo:g}" if lo is not None else ""
+        )
+        if increasing:
+            what += ", increasing"
+        if not isinstance(v, list) or (length is not None and len(v) != length):
+            raise ValueError(what)
+        try:
+            out = [item(x) for x in v]
+        except ValueError:
+            raise ValueError(what) from None
+        if increasing and any(b <= a for a, b in zip(out, out[1:], strict=False)):
+            raise ValueError(what)
+        return out
+
+    return check
+
+
+def points3(v: Any) -> list[list[float]]:
+    what = "a list of [x_m, y_m, h_m] triples of numbers"
+    if not isinstance(v, list):
+        raise ValueError(what)
+    try:
+        return [numbers(3)(p) for p in v]
+    except ValueError:
+        raise ValueError(what) from None
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scenario key: its checker, default, unit and meaning (used for the README table)."""
+
+    check: Callable[[Any], Any]
+    default: Any
+    unit: str
+    doc: str
+
+
+def _k(check, default, unit, doc) -> Key:
+    return Key(check, default, unit, doc)
+
+
+#: Every scenario key. Defaults marked "ours" are our choices where the paper is silent; the
+#: paper scenario files restate them with their sources.
+SCHEMA: dict[str, Key] = {
+    "name": _k(text, "", "", "Free-text name of the scenario."),
+    "seed": _k(integer(0), 0, "", "Run seed; every actor's stream derives from it (--seed)."),
+    "method": _k(choice(*METHODS), "dqlsi", "", "Placement method: dqlsi."),
+    "area.width_m": _k(number(0, lo_open=True), 1000.0, "m", "Width (x) of the area."),
+    "area.height_m": _k(number(0, lo_open=True), 1000.0, "m", "Height (y) of the area."),
+    "uavs.count": _k(integer(1, 64), 4, "", "Number of UAV-BSs."),
+    "uavs.battery_j": _k(number(0, lo_open=True), 50_000.0, "J", "Battery capacity of each UAV."),
+    "uavs.start_positions_m": _k(
+        points3,
+        [],
+        "m",
+        "Start [x, y, h] of UAV 0, 1, ...; UAVs without one start evenly spaced on the "
+        "southern border at the lowest altitude.",
+    ),
+    "uavs.altitude_min_m": _k(number(0, lo_open=True), 200.0, "m", "Lowest flight altitude."),
+    "uavs.altitude_max_m": _k(number(0, lo_open=True), 400.0, "m", "Highest flight altitude."),
+    "uavs.step_m": _k(number(0, lo_open=True), 20.0, "m", "Horizontal move of one action."),
+    "uavs.vertical_step_m": _k(number(0, lo_open=True), 15.0, "m", "Vertical move of up/down."),
+    "uavs.speed_mps": _k(
+        number(0, lo_open=True), 20.0, "m/s", "Flight speed; a move lasts step/speed, then hover."
+    ),
+    "uavs.decision_period_s": _k(
+        number(0, lo_open=True), 1.0, "s", "delta_t, time between two decisions of an agent."
+    ),
+    "uavs.start_jitter_s": _k(
+        number(0), 0.0, "s", "Each agent's first decision is delayed by U[0, jitter] (asynchrony)."
+    ),
+    "uavs.max_devices": _k(integer(1), 150, "", "Most devices one UAV serves at once."),
+    "channel.tx_power_w": _k(number(0, lo_open=True), 0.1, "W", "P, transmit power of a UAV."),
+    "channel.attenuation_db": _k(number(), -38.46, "dB", "eta, attenuation at 1 m."),
+    "channel.path_loss_exponent": _k(
+        number(0, lo_open=True), 2.0, "", "alpha, path-loss exponent."
+    ),
+    "channel.noise_dbm": _k(number(), -107.0, "dBm", "sigma^2, noise power at a device."),
+    "channel.sinr_threshold_db": _k(number(), -3.0, "dB", "gamma_th, SINR needed to be served."),
+    "energy.blade_profile_power_w": _k(
+        number(0), C.BLADE_PROFILE_POWER_W, "W", "P0 of Zeng's model (hover blade profile)."
+    ),
+    "energy.induced_power_w": _k(
+        number(0), C.INDUCED_POWER_W, "W", "Pi of Zeng's model (hover induced)."
+    ),
+    "energy.tip_speed_mps": _k(
+        number(0, lo_open=True), C.TIP_SPEED_MPS, "m/s", "U_tip, rotor tip speed."
+    ),
+    "energy.induced_velocity_mps": _k(
+        number(0, lo_open=True),
+        C.INDUCED_VELOCITY_MPS,
+        "m/s",
+        "v0, mean induced velocity in hover.",
+    ),
+    "energy.fuselage_drag_ratio": _k(
+        number(0), C.FUSELAGE_DRAG_RATIO, "", "d0, fuselage drag ratio."
+    ),
+    "energy.air_density_kgm3": _k(number(0), C.AIR_DENSITY_KGM3, "kg/m^3", "rho, air density."),
+    "energy.rotor_solidity": _k(number(0), C.ROTOR_SOLIDITY, "", "s, rotor solidity."),
+    "energy.rotor_disc_area_m2": _k(number(0), C.ROTOR_DISC_AREA_M2, "m^2", "A, rotor disc area."),
+    "devices.static": _k(integer(0), 400, "", "Number of static devices."),
+    "devices.mobile": _k(integer(0), 0, "", "Number of mobile devices."),
+    "devices.placement": _k(
+        choice(*PLACEMENTS), "uniform", "", "Initial placement of all devices."
+    ),
+    "devices.quadrant_weights": _k(
+        numbers(4, lo=0),
+        [3.0, 1.0, 3.0, 1.0],
+        "",
+        "Weights of the SW, SE, NW, NE quadrants (quadrants).",
+    ),
+    "devices.clusters": _k(integer(1), 4, "", "Number of hot spots (clusters)."),
+    "devices.cluster_sigma_m": _k(
+        number(0, lo_open=True), 100.0, "m", "Spread of a hot spot (clusters)."
+    ),
+    "devices.mobility": _k(
+        choice(*MOBILITY_MODELS), "random_walk", "", "Model of the mobile devices."
+    ),
+    "devices.speed_min_mps": _k(number(0, lo_open=True), 1.0, "m/s", "Lowest device speed."),
+    "devices.speed_max_mps": _k(number(0, lo_open=True), 5.0, "m/s", "Highest device speed."),
+    "devices.leg_s": _k(number(0, lo_open=True), 20.0, "s", "Duration of a random-walk leg."),
+    "devices.pause_max_s": _k(number(0), 10.0, "s", "Longest random-waypoint pause."),
+    "broadcast.message_bits": _k(integer(1), 32, "bit", "E, size of one connection-score message."),
+    "broadcast.delay_s": _k(number(0), 0.0, "s", "Fixed one-way delay of every message."),
+    "broadcast.delay_jitter_s": _k(
+        number(0), 0.0, "s", "Extra delay, uniform in [0, jitter], per copy."
+    ),
+    "broadcast.loss_probability": _k(
+        number(0, 1), 0.0, "", "Probability that one copy is lost (iid; the good state of GE)."
+    ),
+    "broadcast.loss_model": _k(
+        choice(*LOSS_MODELS), "iid", "", "iid losses, or bursty Gilbert-Elliott."
+    ),
+    "broadcast.ge_p_good_to_bad": _k(
+        number(0, 1), 0.05, "", "GE: chance per copy of entering the bad state."
+    ),
+    "broadcast.ge_p_bad_to_good": _k(
+        number(0, 1), 0.5, "", "GE: chance per copy of leaving the bad state."
+    ),
+    "broadcast.ge_loss_bad": _k(number(0, 1), 1.0, "", "GE: loss probability in the bad state."),
+    "broadcast.range_m": _k(
+        number(0, lo_open=True),
+        math.inf,
+        "m",
+        "UAV-to-UAV range; copies go only to UAVs within it.",
+    ),
+    "broadcast.period_steps": _k(integer(1), 1, "step", "An agent broadcasts every k-th decision."),
+    "broadcast.max_age_s": _k(
+        number(0, lo_open=True), math.inf, "s", "Received scores older than this count as missing."
+    ),
+    "learning.episodes": _k(integer(1), 100, "", "Learning episodes (--episodes)."),
+    "learning.eval_episodes": _k(
+        integer(1), 5, "", "Evaluation episodes after learning (greedy, no updates): the headline."
+    ),
+    "learning.max_steps": _k(integer(1), 1500, "step", "Most decisions of an agent per episode."),
+    "learning.learning_rate": _k(number(0, 1, lo_open=True), 0.1, "", "alpha of Eq. 7."),
+    "learning.discount": _k(number(0, 1), 0.95, "", "gamma of Eq. 7."),
+    "learning.epsilon_schedule": _k(
+        choice(*EPSILON_SCHEDULES), "authors", "", "Exploration schedule."
+    ),
+    "learning.epsilon_start": _k(number(0, 1), 0.9888, "", "First epsilon (constant, linear)."),
+    "learning.epsilon_end": _k(number(0, 1), 0.0, "", "Last epsilon (linear)."),
+    "learning.cell_m": _k(number(0, lo_open=True), 100.0, "m", "Horizontal box of the state."),
+    "learning.altitude_levels": _k(integer(1), 4, "", "Altitude bins of the state."),
+    "learning.distance_edges_m": _k(
+        numbers(None, lo=0, increasing=True),
+        [200.0, 400.0],
+        "m",
+        "Bin edges of neighbour distances.",
+    ),
+    "metrics.sample_period_s": _k(
+        number(0, lo_open=True),
+        1.0,
+        "s",
+        "Period of the network samples (connected, fairness, area).",
+    ),
+    "metrics.area_cell_m": _k(
+        number(0, lo_open=True), 25.0, "m", "Raster cell of the area estimate."
+    ),
+    "output.trace_messages": _k(boolean, False, "", "Write every message copy to messages.csv."),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: every key of :data:`SCHEMA` with its value.
+
+    Attributes:
+        values: Dotted key -> value.
+        source: Where it came from (file path or ``<dict>``), for error messages.
+    """
+
+    values: Mapping[str, Any]
+    source: str = "<scenario>"
+    overrides: tuple[str, ...] = field(default=())
+
+    def __getitem__(self, key: str) -> Any:
+        return self.values[key]
+
+    def with_overrides(self, overrides: Mapping[str, Any], source: str = "--set") -> Scenario:
+        """A new validated scenario with some dotted keys replaced (values already typed)."""
+        vals = dict(self.values)
+        for key, value in overrides.items():
+            vals[key] = _check_key(source, key, value)
+        done = tuple(f"{k}={v!r}" for k, v in overrides.items())
+        return _cross_check(Scenario(vals, self.source, self.overrides + done))
+
+    def nested(self) -> dict[str, Any]:
+        """The values as nested tables (for JSON and TOML output)."""
+        out: dict[str, Any] = {}
+        for key, value in self.values.items():
+            *tables, leaf = key.split(".")
+            node = out
+            for t in tables:
+                node = node.setdefault(t, {})
+            node[leaf] = value
+        return out
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = "") -> Iterable[tuple[str, Any]]:
+    for k, v in table.items():
+        dotted = f"{prefix}{k}"
+        # A table is a section unless the schema knows the dotted key itself.
+        if isinstance(v, dict) and dotted not in SCHEMA:
+            yield from _flatten(v, dotted + ".")
+        else:
+            yield dotted, v
+
+
+def _check_key(source: str, key: str, value: Any) -> Any:
+    spec = SCHEMA.get(key)
+    if spec is None:
+        near = difflib.get_close_matches(key, SCHEMA, n=1)
+        hint = f" (did you mean {near[0]}?)" if near else ""
+        raise ScenarioError(source, key, f"unknown key{hint}")
+    try:
+        return spec.check(value)
+    except ValueError as e:
+        raise ScenarioError(source, key, f"must be {e}, got {value!r}") from None
+
+
+def _cross_check(s: Scenario) -> Scenario:
+    v, src = s.values, s.source
+    if v["uavs.altitude_min_m"] > v["uavs.altitude_max_m"]:
+        raise ScenarioError(src, "uavs.altitude_min_m", "must not exceed uavs.altitude_max_m")
+    if v["devices.speed_min_mps"] > v["devices.speed_max_mps"]:
+        raise ScenarioError(src, "devices.speed_min_mps", "must not exceed devices.speed_max_mps")
+    longest = max(v["uavs.step_m"], v["uavs.vertical_step_m"])
+    if longest / v["uavs.speed_mps"] > v["uavs.decision_period_s"] * (1 + 1e-12):
+        raise ScenarioError(
+            src,
+            "uavs.speed_mps",
+            "too slow: a move (step / speed) must fit in uavs.decision_period_s",
+        )
+    if v["devices.static"] + v["devices.mobile"] == 0:
+        raise ScenarioError(src, "devices.static", "there must be at least one device")
+    if v["devices.placement"] == "quadrants" and sum(v["devices.quadrant_weights"]) <= 0:
+        raise ScenarioError(src, "devices.quadrant_weights", "must not all be 0")
+    w, h = v["area.width_m"], v["area.height_m"]
+    lo, hi = v["uavs.altitude_min_m"], v["uavs.altitude_max_m"]
+    for i, (x, y, z) in enumerate(v["uavs.start_positions_m"]):
+        if not (0 <= x <= w and 0 <= y <= h and lo <= z <= hi):
+            raise ScenarioError(
+                src,
+                "uavs.start_positions_m",
+                f"position {i} {[x, y, z]} lies outside the area or altitude band",
+            )
+    return s
+
+
+def defaults() -> Scenario:
+    """The scenario of all defaults."""
+    return Scenario({k: spec.default for k, spec in SCHEMA.items()}, "<defaults>")
+
+
+def from_mapping(table: Mapping[str, Any], source: str = "<dict>") -> Scenario:
+    """Validate nested tables (as parsed from TOML) over the defaults."""
+    vals = {k: spec.default for k, spec in SCHEMA.items()}
+    for key, value in _flatten(table):
+        vals[key] = _check_key(source, key, value)
+    return _cross_check(Scenario(vals, source))
+
+
+def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
+    """Read, override and validate a scenario file.
+
+    Args:
+        path: TOML file.
+        overrides: ``KEY=VALUE`` strings as given to ``--set``; VALUE is read as TOML
+            (``3``, ``0.5``, ``true``, ``[1, 2]``, ``"text"``), a bare word as a string.
+
+    Raises:
+        ScenarioError: The file does not exist or parse, or a key or value is not allowed.
+    """
+    src = str(path)
+    try:
+        with open(path, "rb") as f:
+            table = tomllib.load(f)
+    except FileNotFoundError:
+        raise ScenarioError(src, None, "no such file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ScenarioError(src, None, f"not valid TOML: {e}") from None
+    except OSError as e:
+        raise ScenarioError(src, None, f"cannot read: {e.strerror}") from None
+    scenario = from_mapping(table, src)
+    parsed = parse_overrides(overrides)
+    return scenario.with_overrides(parsed) if parsed else scenario
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """Turn ``KEY=VALUE`` strings into a dict of typed values (not yet validated)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key, raw = key.strip(), raw.strip()
+        if not sep or not key or not raw:
+            raise ScenarioError("--set", None, f"{item!r}: expected KEY=VALUE, e.g. uavs.count=4")
+        out[key] = parse_value(raw)
+    return out
+
+
+def parse_value(raw: str) -> Any:
+    """A ``--set`` value: TOML if it parses as TOML, else the bare string."""
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw

@@ -1,0 +1,90 @@
+"""Kinematics of ground-device mobility, after Camp, Boleng & Davies (2002).
+
+Devices move in straight legs at constant velocity, so a device's position at any instant is
+``p0 + v (t - t0)``; the SimPy device actors (``actors.devices``) only wake when a leg ends.
+
+* Random walk (RW): each leg draws a speed uniform in [v_min, v_max] and a direction uniform in
+  [0, 2 pi) and lasts a fixed time; a device that meets the border is reflected (the leg goes on
+  with the mirrored velocity).
+* Random waypoint (RWP): pause uniform in [0, pause_max], then travel at a speed uniform in
+  [v_min, v_max] to a destination uniform in the area, and repeat.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# A reflected device is put back this far inside the border, so that the next leg starts inside.
+_EPS_M = 1e-9
+
+
+def positions_at(p0: np.ndarray, vel: np.ndarray, t0: np.ndarray, t: float) -> np.ndarray:
+    """Positions (m) at time t (s) of devices moving on legs (p0 [m], vel [m/s], t0 [s])."""
+    return p0 + vel * (t - t0)[:, None]
+
+
+def time_to_border(pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: float) -> float:
+    """Time (s) until a point at ``pos`` moving at ``vel`` meets the border; inf if it never does."""
+    t = math.inf
+    for axis, size in ((0, width_m), (1, height_m)):
+        v = vel[axis]
+        if v > 0.0:
+            t = min(t, (size - pos[axis]) / v)
+        elif v < 0.0:
+            t = min(t, -pos[axis] / v)
+    return max(t, 0.0)
+
+
+def reflect(
+    pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror the velocity components that point out of the area at a border point.
+
+    Returns:
+        (position clamped inside the area, reflected velocity).
+    """
+    p = np.array(pos, dtype=float)
+    v = np.array(vel, dtype=float)
+    for axis, size in ((0, width_m), (1, height_m)):
+        if p[axis] <= _EPS_M and v[axis] < 0.0 or p[axis] >= size - _EPS_M and v[axis] > 0.0:
+            v[axis] = -v[axis]
+        p[axis] = min(max(p[axis], 0.0), size)
+    return p, v
+
+
+def random_walk_velocity(
+    rng: np.random.Generator, speed_min_mps: float, speed_max_mps: float
+) -> np.ndarray:
+    """Velocity (m/s) of a new RW leg: uniform speed, uniform direction."""
+    speed = rng.uniform(speed_min_mps, speed_max_mps)
+    theta = rng.uniform(0.0, 2.0 * math.pi)
+    return np.array([speed * math.cos(theta), speed * math.sin(theta)])
+
+
+def random_waypoint_leg(
+    rng: np.random.Generator,
+    pos: np.ndarray,
+    width_m: float,
+    height_m: float,
+    speed_min_mps: float,
+    speed_max_mps: float,
+) -> tuple[np.ndarray, float]:
+    """A new RWP travel leg from ``pos``.
+
+    Returns:
+        (velocity in m/s, travel time in s) towards a destination uniform in the area.
+    """
+    dest = np.array([rng.uniform(0.0, width_m), rng.uniform(0.0, height_m)])
+    speed = rng.uniform(speed_min_mps, speed_max_mps)
+    delta = dest - pos
+    dist = math.hypot(delta[0], delta[1])
+    if dist == 0.0:
+        return np.zeros(2), 0.0
+    return delta * (speed / dist), dist / speed
+
+
+def random_waypoint_pause(rng: np.random.Generator, pause_max_s: float) -> float:
+    """Pause time (s) of RWP, uniform in [0, pause_max_s]."""
+    return rng.uniform(0.0, pause_max_s) if pause_max_s > 0.0 else 0.0

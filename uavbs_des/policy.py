@@ -1,0 +1,69 @@
+"""What an agent sees and the interface every policy implements.
+
+The UAV actor (``actors.uav``) builds an :class:`Observation` at each decision, asks its
+policy for one of the seven :data:`ACTIONS`, flies it, computes the reward and hands the
+transition back with :meth:`Policy.learn`. DQLSI (:mod:`uavbs_des.qlearning`) is one policy;
+the baselines and external learners (through the PettingZoo environment) plug in the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+#: The paper's seven actions, as (dx, dy, dz) unit moves. Forward is +y (north), right is +x.
+ACTIONS: tuple[str, ...] = ("up", "down", "forward", "backward", "left", "right", "stationary")
+ACTION_UNIT = np.array(
+    [[0, 0, 1], [0, 0, -1], [0, 1, 0], [0, -1, 0], [-1, 0, 0], [1, 0, 0], [0, 0, 0]], dtype=float
+)
+STATIONARY = ACTIONS.index("stationary")
+
+
+@dataclass(frozen=True)
+class Observation:
+    """An agent's local view at one decision instant.
+
+    Attributes:
+        agent: Index of the UAV.
+        time_s: Simulation time (s).
+        step: Decision step within the episode (0 at the first decision).
+        position_m: (x, y, h) of the UAV (m).
+        neighbour_distances_m: 3-D distance (m) to every other UAV, in index order, NaN for a
+            UAV that is no longer flying (sensed locally, not over the channel).
+        score: C, devices this UAV serves now.
+        neighbour_scores: Latest score received from every other UAV, NaN if none received.
+        neighbour_ages_s: Age (s) of those scores, NaN if none received.
+        energy_used_j: Propulsion energy used so far in this episode (J).
+        battery_j: Energy left in the battery (J).
+    """
+
+    agent: int
+    time_s: float
+    step: int
+    position_m: np.ndarray
+    neighbour_distances_m: np.ndarray
+    score: int
+    neighbour_scores: np.ndarray
+    neighbour_ages_s: np.ndarray
+    energy_used_j: float
+    battery_j: float
+
+    @property
+    def local_total(self) -> float:
+        """C^o: own score plus every neighbour score received (missing ones count 0)."""
+        return float(self.score + np.nansum(self.neighbour_scores))
+
+
+class Policy(Protocol):
+    """A decision maker for one UAV; it lives across the episodes of a run."""
+
+    def begin_episode(self, episode: int, learning: bool) -> None:
+        """Called before each episode; ``learning`` is False in evaluation episodes."""
+
+    def act(self, obs: Observation) -> int:
+        """Index into :data:`ACTIONS` for the next step."""
+
+    def learn(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
+        """One transition; a policy ignores it in evaluation episodes."""

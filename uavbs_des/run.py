@@ -1,0 +1,229 @@
+"""Run API: train and evaluate the agents of a scenario over its episodes.
+
+A run is ``learning.episodes`` learning episodes followed by ``learning.eval_episodes``
+evaluation episodes, in which the agents act greedily on their Q tables and do not learn; the
+headline metrics are the means over the evaluation episodes. Policies (and their Q tables) live
+across the episodes; everything else -- UAVs, batteries, devices, channel -- is rebuilt at the
+start of each episode from the scenario and the seed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from actors.world import World
+from uavbs_des import __version__
+from uavbs_des.config import Scenario
+from uavbs_des.policy import Policy
+from uavbs_des.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.streams import stream
+
+AGENT_COLUMNS = (
+    "episode",
+    "phase",
+    "agent",
+    "reward",
+    "energy_kj",
+    "connected",
+    "connected_final",
+    "steps",
+    "died",
+    "death_time_s",
+    "messages_sent",
+    "messages_delivered",
+    "messages_lost",
+    "bits",
+)
+EPISODE_COLUMNS = (
+    "episode",
+    "phase",
+    "connected_fraction",
+    "fairness",
+    "area_km2",
+    "energy_kj",
+    "duration_s",
+    "deaths",
+    "messages_sent",
+    "messages_delivered",
+    "messages_lost",
+    "bits",
+    "max_bits_per_agent_step",
+)
+
+
+@dataclass
+class RunResult:
+    """Everything a run produced.
+
+    Attributes:
+        scenario: The resolved scenario.
+        seed: The run seed.
+        agent_rows: One dict per (episode, agent), keys :data:`AGENT_COLUMNS`.
+        episode_rows: One dict per episode, keys :data:`EPISODE_COLUMNS`.
+        deaths: ``{agent, episode, time_s, cause}`` for every death.
+        message_rows: Every message copy (only with ``output.trace_messages``).
+        policies: The trained policies.
+    """
+
+    scenario: Scenario
+    seed: int
+    agent_rows: list[dict[str, Any]] = field(default_factory=list)
+    episode_rows: list[dict[str, Any]] = field(default_factory=list)
+    deaths: list[dict[str, Any]] = field(default_factory=list)
+    message_rows: list[tuple] = field(default_factory=list)
+    policies: list[Policy] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """Headline metrics: means over the evaluation episodes, plus totals of the channel."""
+        ev = [r for r in self.episode_rows if r["phase"] == "eval"]
+
+        def mean(k: str) -> float:
+            return float(np.mean([r[k] for r in ev]))
+
+        rows = self.episode_rows
+        return {
+            "version": __version__,
+            "seed": self.seed,
+            "scenario": self.scenario.source,
+            "overrides": list(self.scenario.overrides),
+            "learning_episodes": self.scenario["learning.episodes"],
+            "eval_episodes": len(ev),
+            "connected_fraction": mean("connected_fraction"),
+            "fairness": mean("fairness"),
+            "area_km2": mean("area_km2"),
+            "energy_kj": mean("energy_kj"),
+            "energy_kj_per_agent": mean("energy_kj") / self.scenario["uavs.count"],
+            "messages": {
+                k: int(sum(r[f"messages_{k}"] for r in rows)) for k in ("sent", "delivered", "lost")
+            }
+            | {"bits": int(sum(r["bits"] for r in rows))},
+            "bit_budget_per_agent_step": (self.scenario["uavs.count"] - 1)
+            * self.scenario["broadcast.message_bits"],
+            "max_bits_per_agent_step": int(max(r["max_bits_per_agent_step"] for r in rows)),
+            "deaths": self.deaths,
+            "config": self.scenario.nested(),
+        }
+
+
+def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
+    """One DQLSI policy per UAV, each with its own stream."""
+    s = scenario
+    space = StateSpace(
+        width_m=s["area.width_m"],
+        height_m=s["area.height_m"],
+        cell_m=s["learning.cell_m"],
+        altitude_min_m=s["uavs.altitude_min_m"],
+        altitude_max_m=s["uavs.altitude_max_m"],
+        altitude_levels=s["learning.altitude_levels"],
+        distance_edges_m=tuple(s["learning.distance_edges_m"]),
+    )
+    return [
+        DQLSIPolicy(
+            space,
+            stream(seed, "uav", j, "policy"),
+            learning_rate=s["learning.learning_rate"],
+            discount=s["learning.discount"],
+            episodes=s["learning.episodes"],
+            schedule=s["learning.epsilon_schedule"],
+            epsilon_start=s["learning.epsilon_start"],
+            epsilon_end=s["learning.epsilon_end"],
+        )
+        for j in range(s["uavs.count"])
+    ]
+
+
+def run_episode(
+    scenario: Scenario, seed: int, episode: int, policies: list[Policy], learning: bool
+) -> World:
+    """Run one episode to its end and return its world (for its records)."""
+    for p in policies:
+        p.begin_episode(episode, learning)
+    world = World(scenario, seed, episode, policies, scenario["output.trace_messages"])
+    world.run()
+    return world
+
+
+def episode_rows(world: World, phase: str) -> tuple[list[dict], dict]:
+    """The per-agent rows and the overall row of a finished episode."""
+    ch, ep = world.channel, world.episode
+    agents = []
+    for u in world.uavs:
+        r = u.record
+        agents.append(
+            {
+                "episode": ep,
+                "phase": phase,
+                "agent": u.index,
+                "reward": r.reward,
+                "energy_kj": r.energy_j / 1000.0,
+                "connected": r.score_sum / r.steps if r.steps else 0.0,
+                "connected_final": r.score_final,
+                "steps": r.steps,
+                "died": int(not math.isnan(r.death_s)),
+                "death_time_s": r.death_s,
+                "messages_sent": int(ch.sent[u.index]),
+                "messages_delivered": int(ch.delivered[u.index]),
+                "messages_lost": int(ch.lost[u.index]),
+                "bits": int(ch.bits[u.index]),
+            }
+        )
+    smp = world.monitor.samples
+    overall = {
+        "episode": ep,
+        "phase": phase,
+        "connected_fraction": float(np.mean(smp.connected_fraction)) if smp.time_s else 0.0,
+        "fairness": float(np.mean(smp.fairness)) if smp.time_s else 0.0,
+        "area_km2": float(np.mean(smp.area_km2)) if smp.time_s else 0.0,
+        "energy_kj": sum(a["energy_kj"] for a in agents),
+        "duration_s": float(world.env.now),
+        "deaths": len(world.deaths),
+        "messages_sent": int(ch.sent.sum()),
+        "messages_delivered": int(ch.delivered.sum()),
+        "messages_lost": int(ch.lost.sum()),
+        "bits": int(ch.bits.sum()),
+        "max_bits_per_agent_step": int(ch.max_bits_per_agent_step),
+    }
+    return agents, overall
+
+
+def run(
+    scenario: Scenario,
+    seed: int | None = None,
+    policies: list[Policy] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunResult:
+    """Train and evaluate a scenario.
+
+    Args:
+        scenario: The validated scenario.
+        seed: The run seed; the scenario's ``seed`` when None.
+        policies: Policies to start from (e.g. loaded); fresh DQLSI agents when None.
+        progress: Called as ``progress(done, total)`` after each episode.
+
+    Returns:
+        The rows of every episode and the trained policies.
+    """
+    seed = scenario["seed"] if seed is None else seed
+    if policies is None:
+        policies = make_policies(scenario, seed)
+    n_learn, n_eval = scenario["learning.episodes"], scenario["learning.eval_episodes"]
+    result = RunResult(scenario, seed, policies=policies)
+    for ep in range(n_learn + n_eval):
+        phase = "learn" if ep < n_learn else "eval"
+        world = run_episode(scenario, seed, ep, policies, phase == "learn")
+        agents, overall = episode_rows(world, phase)
+        result.agent_rows.extend(agents)
+        result.episode_rows.append(overall)
+        result.deaths.extend(
+            {"agent": j, "episode": ep, "time_s": t, "cause": c} for j, t, c in world.deaths
+        )
+        if world.channel.trace is not None:
+            result.message_rows.extend((ep, *m) for m in world.channel.trace)
+        if progress is not None:
+            progress(ep + 1, n_learn + n_eval)
+    return result
