@@ -106,9 +106,7 @@ class BroadcastChannel:
             tracing is on, else None.
     """
 
-    def __init__(
-        self, world: World, params: BroadcastParams, rng: np.random.Generator, trace: bool = False
-    ) -> None:
+    def __init__(self, world: World, params: BroadcastParams, rng: np.random.Generator, trace: bool = False) -> None:
         self.world = world
         self.env: simpy.Environment = world.env
         self.p = params
@@ -191,6 +189,4 @@ class BroadcastChannel:
 
     def _log(self, sent_s, sender, receiver, step, outcome, arrival_s) -> None:
         if self.trace is not None:
-            self.trace.append(
-                (sent_s, sender, receiver, step, self.p.message_bits, outcome, arrival_s)
-            )
+            self.trace.append((sent_s, sender, receiver, step, self.p.message_bits, outcome, arrival_s))

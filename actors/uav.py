@@ -66,9 +66,7 @@ class UAV:
         start_delay_s: Delay (s) before its first decision.
     """
 
-    def __init__(
-        self, world: World, index: int, policy: Policy, battery: Battery, start_delay_s: float
-    ) -> None:
+    def __init__(self, world: World, index: int, policy: Policy, battery: Battery, start_delay_s: float) -> None:
         self.world = world
         self.env: simpy.Environment = world.env
         self.index = index

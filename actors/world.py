@@ -64,10 +64,7 @@ def start_positions(s: Scenario) -> np.ndarray:
     """Start (x, y, h) of every UAV (m): the scenario's, then evenly spaced on the south border."""
     n = s["uavs.count"]
     given = s["uavs.start_positions_m"][:n]
-    spread = [
-        [(j + 0.5) * s["area.width_m"] / n, 0.0, s["uavs.altitude_min_m"]]
-        for j in range(len(given), n)
-    ]
+    spread = [[(j + 0.5) * s["area.width_m"] / n, 0.0, s["uavs.altitude_min_m"]] for j in range(len(given), n)]
     return np.array(given + spread, dtype=float).reshape(n, 3)
 
 
@@ -155,15 +152,11 @@ class World:
             rngs = [stream(seed, "device", i, "mobility", episode) for i in range(len(mobile_xy))]
             self.devices.add(mobile_xy, mobility_params(s), rngs)
 
-        self.channel = BroadcastChannel(
-            self, broadcast_params(s), stream(seed, "channel", episode), trace_messages
-        )
+        self.channel = BroadcastChannel(self, broadcast_params(s), stream(seed, "channel", episode), trace_messages)
         jitter = s["uavs.start_jitter_s"]
         self.uavs: list[UAV] = []
         for j in range(self.n_uavs):
-            delay = (
-                jitter * stream(seed, "uav", j, "start", episode).random() if jitter > 0 else 0.0
-            )
+            delay = jitter * stream(seed, "uav", j, "start", episode).random() if jitter > 0 else 0.0
             self.uavs.append(UAV(self, j, policies[j], Battery(s["uavs.battery_j"]), delay))
         self.monitor = Monitor(self, s["metrics.sample_period_s"], s["metrics.area_cell_m"])
         self.done = simpy.AllOf(self.env, [u.process for u in self.uavs])

@@ -126,9 +126,7 @@ def coverage_grid(width_m: float, height_m: float, cell_m: float) -> tuple[np.nd
     return np.column_stack([xx.ravel(), yy.ravel()]), cell_km2
 
 
-def area_covered_km2(
-    grid_xy: np.ndarray, cell_km2: float, uav_xyz: np.ndarray, radio: RadioParams
-) -> float:
+def area_covered_km2(grid_xy: np.ndarray, cell_km2: float, uav_xyz: np.ndarray, radio: RadioParams) -> float:
     """Ground area (km^2) whose best SINR is >= gamma_th, estimated on a raster.
 
     The per-UAV cap does not shrink coverage: it is a property of the signal, not of the load.

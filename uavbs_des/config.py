@@ -97,9 +97,7 @@ def numbers(length: int | None = None, lo: float | None = None, increasing: bool
     item = number(lo)
 
     def check(v: Any) -> list[float]:
-        what = f"a list of {length if length else 'any number of'} numbers" + (
-            f" >= {lo:g}" if lo is not None else ""
-        )
+        what = f"a list of {length if length else 'any number of'} numbers" + (f" >= {lo:g}" if lo is not None else "")
         if increasing:
             what += ", increasing"
         if not isinstance(v, list) or (length is not None and len(v) != length):
@@ -160,49 +158,35 @@ SCHEMA: dict[str, Key] = {
     "uavs.altitude_max_m": _k(number(0, lo_open=True), 400.0, "m", "Highest flight altitude."),
     "uavs.step_m": _k(number(0, lo_open=True), 20.0, "m", "Horizontal move of one action."),
     "uavs.vertical_step_m": _k(number(0, lo_open=True), 15.0, "m", "Vertical move of up/down."),
-    "uavs.speed_mps": _k(
-        number(0, lo_open=True), 20.0, "m/s", "Flight speed; a move lasts step/speed, then hover."
-    ),
-    "uavs.decision_period_s": _k(
-        number(0, lo_open=True), 1.0, "s", "delta_t, time between two decisions of an agent."
-    ),
+    "uavs.speed_mps": _k(number(0, lo_open=True), 20.0, "m/s", "Flight speed; a move lasts step/speed, then hover."),
+    "uavs.decision_period_s": _k(number(0, lo_open=True), 1.0, "s", "delta_t, time between two decisions of an agent."),
     "uavs.start_jitter_s": _k(
         number(0), 0.0, "s", "Each agent's first decision is delayed by U[0, jitter] (asynchrony)."
     ),
     "uavs.max_devices": _k(integer(1), 150, "", "Most devices one UAV serves at once."),
     "channel.tx_power_w": _k(number(0, lo_open=True), 0.1, "W", "P, transmit power of a UAV."),
     "channel.attenuation_db": _k(number(), -38.46, "dB", "eta, attenuation at 1 m."),
-    "channel.path_loss_exponent": _k(
-        number(0, lo_open=True), 2.0, "", "alpha, path-loss exponent."
-    ),
+    "channel.path_loss_exponent": _k(number(0, lo_open=True), 2.0, "", "alpha, path-loss exponent."),
     "channel.noise_dbm": _k(number(), -107.0, "dBm", "sigma^2, noise power at a device."),
     "channel.sinr_threshold_db": _k(number(), -3.0, "dB", "gamma_th, SINR needed to be served."),
     "energy.blade_profile_power_w": _k(
         number(0), C.BLADE_PROFILE_POWER_W, "W", "P0 of Zeng's model (hover blade profile)."
     ),
-    "energy.induced_power_w": _k(
-        number(0), C.INDUCED_POWER_W, "W", "Pi of Zeng's model (hover induced)."
-    ),
-    "energy.tip_speed_mps": _k(
-        number(0, lo_open=True), C.TIP_SPEED_MPS, "m/s", "U_tip, rotor tip speed."
-    ),
+    "energy.induced_power_w": _k(number(0), C.INDUCED_POWER_W, "W", "Pi of Zeng's model (hover induced)."),
+    "energy.tip_speed_mps": _k(number(0, lo_open=True), C.TIP_SPEED_MPS, "m/s", "U_tip, rotor tip speed."),
     "energy.induced_velocity_mps": _k(
         number(0, lo_open=True),
         C.INDUCED_VELOCITY_MPS,
         "m/s",
         "v0, mean induced velocity in hover.",
     ),
-    "energy.fuselage_drag_ratio": _k(
-        number(0), C.FUSELAGE_DRAG_RATIO, "", "d0, fuselage drag ratio."
-    ),
+    "energy.fuselage_drag_ratio": _k(number(0), C.FUSELAGE_DRAG_RATIO, "", "d0, fuselage drag ratio."),
     "energy.air_density_kgm3": _k(number(0), C.AIR_DENSITY_KGM3, "kg/m^3", "rho, air density."),
     "energy.rotor_solidity": _k(number(0), C.ROTOR_SOLIDITY, "", "s, rotor solidity."),
     "energy.rotor_disc_area_m2": _k(number(0), C.ROTOR_DISC_AREA_M2, "m^2", "A, rotor disc area."),
     "devices.static": _k(integer(0), 400, "", "Number of static devices."),
     "devices.mobile": _k(integer(0), 0, "", "Number of mobile devices."),
-    "devices.placement": _k(
-        choice(*PLACEMENTS), "uniform", "", "Initial placement of all devices."
-    ),
+    "devices.placement": _k(choice(*PLACEMENTS), "uniform", "", "Initial placement of all devices."),
     "devices.quadrant_weights": _k(
         numbers(4, lo=0),
         [3.0, 1.0, 3.0, 1.0],
@@ -210,33 +194,21 @@ SCHEMA: dict[str, Key] = {
         "Weights of the SW, SE, NW, NE quadrants (quadrants).",
     ),
     "devices.clusters": _k(integer(1), 4, "", "Number of hot spots (clusters)."),
-    "devices.cluster_sigma_m": _k(
-        number(0, lo_open=True), 100.0, "m", "Spread of a hot spot (clusters)."
-    ),
-    "devices.mobility": _k(
-        choice(*MOBILITY_MODELS), "random_walk", "", "Model of the mobile devices."
-    ),
+    "devices.cluster_sigma_m": _k(number(0, lo_open=True), 100.0, "m", "Spread of a hot spot (clusters)."),
+    "devices.mobility": _k(choice(*MOBILITY_MODELS), "random_walk", "", "Model of the mobile devices."),
     "devices.speed_min_mps": _k(number(0, lo_open=True), 1.0, "m/s", "Lowest device speed."),
     "devices.speed_max_mps": _k(number(0, lo_open=True), 5.0, "m/s", "Highest device speed."),
     "devices.leg_s": _k(number(0, lo_open=True), 20.0, "s", "Duration of a random-walk leg."),
     "devices.pause_max_s": _k(number(0), 10.0, "s", "Longest random-waypoint pause."),
     "broadcast.message_bits": _k(integer(1), 32, "bit", "E, size of one connection-score message."),
     "broadcast.delay_s": _k(number(0), 0.0, "s", "Fixed one-way delay of every message."),
-    "broadcast.delay_jitter_s": _k(
-        number(0), 0.0, "s", "Extra delay, uniform in [0, jitter], per copy."
-    ),
+    "broadcast.delay_jitter_s": _k(number(0), 0.0, "s", "Extra delay, uniform in [0, jitter], per copy."),
     "broadcast.loss_probability": _k(
         number(0, 1), 0.0, "", "Probability that one copy is lost (iid; the good state of GE)."
     ),
-    "broadcast.loss_model": _k(
-        choice(*LOSS_MODELS), "iid", "", "iid losses, or bursty Gilbert-Elliott."
-    ),
-    "broadcast.ge_p_good_to_bad": _k(
-        number(0, 1), 0.05, "", "GE: chance per copy of entering the bad state."
-    ),
-    "broadcast.ge_p_bad_to_good": _k(
-        number(0, 1), 0.5, "", "GE: chance per copy of leaving the bad state."
-    ),
+    "broadcast.loss_model": _k(choice(*LOSS_MODELS), "iid", "", "iid losses, or bursty Gilbert-Elliott."),
+    "broadcast.ge_p_good_to_bad": _k(number(0, 1), 0.05, "", "GE: chance per copy of entering the bad state."),
+    "broadcast.ge_p_bad_to_good": _k(number(0, 1), 0.5, "", "GE: chance per copy of leaving the bad state."),
     "broadcast.ge_loss_bad": _k(number(0, 1), 1.0, "", "GE: loss probability in the bad state."),
     "broadcast.range_m": _k(
         number(0, lo_open=True),
@@ -255,9 +227,7 @@ SCHEMA: dict[str, Key] = {
     "learning.max_steps": _k(integer(1), 1500, "step", "Most decisions of an agent per episode."),
     "learning.learning_rate": _k(number(0, 1, lo_open=True), 0.1, "", "alpha of Eq. 7."),
     "learning.discount": _k(number(0, 1), 0.95, "", "gamma of Eq. 7."),
-    "learning.epsilon_schedule": _k(
-        choice(*EPSILON_SCHEDULES), "authors", "", "Exploration schedule."
-    ),
+    "learning.epsilon_schedule": _k(choice(*EPSILON_SCHEDULES), "authors", "", "Exploration schedule."),
     "learning.epsilon_start": _k(number(0, 1), 0.9888, "", "First epsilon (constant, linear)."),
     "learning.epsilon_end": _k(number(0, 1), 0.0, "", "Last epsilon (linear)."),
     "learning.cell_m": _k(number(0, lo_open=True), 100.0, "m", "Horizontal box of the state."),
@@ -274,9 +244,7 @@ SCHEMA: dict[str, Key] = {
         "s",
         "Period of the network samples (connected, fairness, area).",
     ),
-    "metrics.area_cell_m": _k(
-        number(0, lo_open=True), 25.0, "m", "Raster cell of the area estimate."
-    ),
+    "metrics.area_cell_m": _k(number(0, lo_open=True), 25.0, "m", "Raster cell of the area estimate."),
     "output.trace_messages": _k(boolean, False, "", "Write every message copy to messages.csv."),
 }
 

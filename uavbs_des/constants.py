@@ -34,9 +34,7 @@ BLADE_PROFILE_POWER_W = (
 )
 #: Induced power in hover, Pi = (1 + k) W^1.5 / sqrt(2 rho A) (W); about 88.63 W.
 INDUCED_POWER_W = (
-    (1.0 + INDUCED_POWER_CORRECTION)
-    * AIRCRAFT_WEIGHT_N**1.5
-    / math.sqrt(2.0 * AIR_DENSITY_KGM3 * ROTOR_DISC_AREA_M2)
+    (1.0 + INDUCED_POWER_CORRECTION) * AIRCRAFT_WEIGHT_N**1.5 / math.sqrt(2.0 * AIR_DENSITY_KGM3 * ROTOR_DISC_AREA_M2)
 )
 #: Mean rotor induced velocity in hover, v0 = sqrt(W / (2 rho A)) (m/s); about 4.03 m/s.
 INDUCED_VELOCITY_MPS = math.sqrt(AIRCRAFT_WEIGHT_N / (2.0 * AIR_DENSITY_KGM3 * ROTOR_DISC_AREA_M2))

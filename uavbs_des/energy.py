@@ -65,18 +65,8 @@ def propulsion_power(speed_mps: ArrayLike, params: RotorcraftParams = ZENG) -> f
     v2 = v * v
     v0_2 = p.induced_velocity_mps**2
     blade = p.blade_profile_power_w * (1.0 + 3.0 * v2 / p.tip_speed_mps**2)
-    induced = p.induced_power_w * np.sqrt(
-        np.sqrt(1.0 + v2 * v2 / (4.0 * v0_2 * v0_2)) - v2 / (2.0 * v0_2)
-    )
-    parasite = (
-        0.5
-        * p.fuselage_drag_ratio
-        * p.air_density_kgm3
-        * p.rotor_solidity
-        * p.rotor_disc_area_m2
-        * v2
-        * v
-    )
+    induced = p.induced_power_w * np.sqrt(np.sqrt(1.0 + v2 * v2 / (4.0 * v0_2 * v0_2)) - v2 / (2.0 * v0_2))
+    parasite = 0.5 * p.fuselage_drag_ratio * p.air_density_kgm3 * p.rotor_solidity * p.rotor_disc_area_m2 * v2 * v
     out = blade + induced + parasite
     return float(out) if out.ndim == 0 else out
 

@@ -37,9 +37,7 @@ def time_to_border(pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: f
     return max(t, 0.0)
 
 
-def reflect(
-    pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: float
-) -> tuple[np.ndarray, np.ndarray]:
+def reflect(pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Mirror the velocity components that point out of the area at a border point.
 
     Returns:
@@ -54,9 +52,7 @@ def reflect(
     return p, v
 
 
-def random_walk_velocity(
-    rng: np.random.Generator, speed_min_mps: float, speed_max_mps: float
-) -> np.ndarray:
+def random_walk_velocity(rng: np.random.Generator, speed_min_mps: float, speed_max_mps: float) -> np.ndarray:
     """Velocity (m/s) of a new RW leg: uniform speed, uniform direction."""
     speed = rng.uniform(speed_min_mps, speed_max_mps)
     theta = rng.uniform(0.0, 2.0 * math.pi)

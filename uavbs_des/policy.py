@@ -15,9 +15,7 @@ import numpy as np
 
 #: The paper's seven actions, as (dx, dy, dz) unit moves. Forward is +y (north), right is +x.
 ACTIONS: tuple[str, ...] = ("up", "down", "forward", "backward", "left", "right", "stationary")
-ACTION_UNIT = np.array(
-    [[0, 0, 1], [0, 0, -1], [0, 1, 0], [0, -1, 0], [-1, 0, 0], [1, 0, 0], [0, 0, 0]], dtype=float
-)
+ACTION_UNIT = np.array([[0, 0, 1], [0, 0, -1], [0, 1, 0], [0, -1, 0], [-1, 0, 0], [1, 0, 0], [0, 0, 0]], dtype=float)
 STATIONARY = ACTIONS.index("stationary")
 
 

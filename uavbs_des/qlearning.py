@@ -153,9 +153,7 @@ class DQLSIPolicy:
     def begin_episode(self, episode: int, learning: bool) -> None:
         self.learning = learning
         self.epsilon = (
-            epsilon_at(episode, self.episodes, self.schedule, self.epsilon_start, self.epsilon_end)
-            if learning
-            else 0.0
+            epsilon_at(episode, self.episodes, self.schedule, self.epsilon_start, self.epsilon_end) if learning else 0.0
         )
 
     def act(self, obs: Observation) -> int:

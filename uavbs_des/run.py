@@ -98,12 +98,9 @@ class RunResult:
             "area_km2": mean("area_km2"),
             "energy_kj": mean("energy_kj"),
             "energy_kj_per_agent": mean("energy_kj") / self.scenario["uavs.count"],
-            "messages": {
-                k: int(sum(r[f"messages_{k}"] for r in rows)) for k in ("sent", "delivered", "lost")
-            }
+            "messages": {k: int(sum(r[f"messages_{k}"] for r in rows)) for k in ("sent", "delivered", "lost")}
             | {"bits": int(sum(r["bits"] for r in rows))},
-            "bit_budget_per_agent_step": (self.scenario["uavs.count"] - 1)
-            * self.scenario["broadcast.message_bits"],
+            "bit_budget_per_agent_step": (self.scenario["uavs.count"] - 1) * self.scenario["broadcast.message_bits"],
             "max_bits_per_agent_step": int(max(r["max_bits_per_agent_step"] for r in rows)),
             "deaths": self.deaths,
             "config": self.scenario.nested(),
@@ -137,9 +134,7 @@ def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
     ]
 
 
-def run_episode(
-    scenario: Scenario, seed: int, episode: int, policies: list[Policy], learning: bool
-) -> World:
+def run_episode(scenario: Scenario, seed: int, episode: int, policies: list[Policy], learning: bool) -> World:
     """Run one episode to its end and return its world (for its records)."""
     for p in policies:
         p.begin_episode(episode, learning)
@@ -219,9 +214,7 @@ def run(
         agents, overall = episode_rows(world, phase)
         result.agent_rows.extend(agents)
         result.episode_rows.append(overall)
-        result.deaths.extend(
-            {"agent": j, "episode": ep, "time_s": t, "cause": c} for j, t, c in world.deaths
-        )
+        result.deaths.extend({"agent": j, "episode": ep, "time_s": t, "cause": c} for j, t, c in world.deaths)
         if world.channel.trace is not None:
             result.message_rows.extend((ep, *m) for m in world.channel.trace)
         if progress is not None:
