@@ -143,16 +143,17 @@ class BroadcastChannel:
         self.sent[sender] += k
         self.bits[sender] += bits
         self.max_bits_per_agent_step = max(self.max_bits_per_agent_step, bits)
-        u = self.rng.random((2, k))  # loss draw, jitter draw: a fixed use of the stream per copy
-        xy = self.world.uav_xy_now()
+        # A loss draw and a jitter draw per copy: a fixed use of the stream whatever happens.
+        u_loss, u_jitter = self.rng.random((2, k)).tolist()
+        xy = self.world.uav_xy_now() if self.impairments else None
         for j, r in enumerate(receivers):
             p_loss = self._loss_probability(sender, r)
-            delay = self.p.delay_s + self.p.delay_jitter_s * u[1, j]
+            delay = self.p.delay_s + self.p.delay_jitter_s * u_jitter[j]
             for imp in self.impairments:
                 if imp.covers(now, xy[sender]) or imp.covers(now, xy[r]):
                     p_loss = 1.0 - (1.0 - p_loss) * (1.0 - imp.extra_loss)
                     delay += imp.extra_delay_s
-            if u[0, j] < p_loss:
+            if u_loss[j] < p_loss:
                 self.lost[sender] += 1
                 self._log(now, sender, r, step, "lost", math.nan)
                 continue

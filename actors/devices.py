@@ -116,13 +116,17 @@ def _random_walk(field: DeviceField, i: int, rng: np.random.Generator, m: Mobili
     env, w, h = field.env, field.width_m, field.height_m
     while True:
         vel = mob.random_walk_velocity(rng, m.speed_min_mps, m.speed_max_mps)
+        pos = field.position_of(i)
         remaining = m.leg_s
-        while remaining > 0.0:
-            pos, vel = mob.reflect(field.position_of(i), vel, w, h)
+        while True:
             field.set_leg(i, pos, vel)
-            dt = min(remaining, mob.time_to_border(pos, vel, w, h))
-            yield env.timeout(dt)
-            remaining -= dt
+            t_border = mob.time_to_border(pos, vel, w, h)
+            if remaining <= t_border:
+                yield env.timeout(remaining)
+                break
+            yield env.timeout(t_border)
+            remaining -= t_border
+            pos, vel = mob.reflect(field.position_of(i), vel, w, h)
 
 
 def _random_waypoint(field: DeviceField, i: int, rng: np.random.Generator, m: MobilityParams):

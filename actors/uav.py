@@ -55,6 +55,34 @@ class AgentRecord:
     scores: list[int] = field(default_factory=list)
 
 
+class _PowerProfile:
+    """Power over one decision period: ``fly_power_w`` for ``fly_s``, then ``hover_power_w``."""
+
+    __slots__ = ("start_s", "fly_s", "fly_power_w", "end_s", "hover_power_w")
+
+    def __init__(self, start_s: float, fly_s: float, fly_power_w: float, period_s: float, hover_power_w: float):
+        self.start_s, self.fly_s, self.fly_power_w = start_s, fly_s, fly_power_w
+        self.end_s, self.hover_power_w = start_s + period_s, hover_power_w
+
+    def energy_between(self, a: float, b: float) -> float:
+        """Energy (J) drawn between instants a <= b (s) of the period."""
+        split = self.start_s + self.fly_s
+        fly = max(0.0, min(b, split) - a)
+        hover = max(0.0, b - max(a, split))
+        return self.fly_power_w * fly + self.hover_power_w * hover
+
+    def time_when_spent(self, a: float, energy_j: float) -> float:
+        """Instant (s) at which ``energy_j`` drawn from instant ``a`` is used up; inf if never."""
+        split = self.start_s + self.fly_s
+        if a < split:
+            fly_e = self.fly_power_w * (split - a)
+            if energy_j <= fly_e:
+                return a + energy_j / self.fly_power_w
+            energy_j -= fly_e
+            a = split
+        return a + energy_j / self.hover_power_w if energy_j <= self.energy_between(a, self.end_s) else math.inf
+
+
 class UAV:
     """One UAV-BS agent of an episode.
 
@@ -144,9 +172,10 @@ class UAV:
         w, now = self.world, self.env.now
         xyz = w.uav_xyz_now()
         d = np.sqrt(((xyz - xyz[self.index]) ** 2).sum(axis=1))
-        d[~w.active_mask()] = np.nan
-        others = np.arange(w.n_uavs) != self.index
+        d[~w.active] = np.nan
+        others = w.others[self.index]
         scores, ages = self.inbox.view(now, w.max_age_s)
+        held = scores[others]
         return Observation(
             agent=self.index,
             time_s=now,
@@ -154,62 +183,51 @@ class UAV:
             position_m=xyz[self.index].copy(),
             neighbour_distances_m=d[others],
             score=int(score),
-            neighbour_scores=scores[others],
+            neighbour_scores=held,
             neighbour_ages_s=ages[others],
             energy_used_j=self.record.energy_j,
             battery_j=self.battery.level_j,
+            local_total=float(score) + sum(c for c in held.tolist() if c == c),  # NaN != NaN
         )
 
     def _fly(self, action: int):
-        """Fly one action; returns its energy (J). Raises _Death if the battery runs out."""
-        w = self.world
+        """Fly one action and hover out the period; returns its energy (J).
+
+        One timeout per step, unless the battery runs out (the UAV dies at that instant) or an
+        interrupt (a kill, a battery fault) arrives on the way. Raises _Death.
+        """
+        w, env = self.world, self.env
         pos = w.uav_position(self.index)
         unit = ACTION_UNIT[action]
-        step = w.vertical_step_m if unit[2] else w.horizontal_step_m
-        target = np.clip(pos + unit * step, w.lower, w.upper)
-        dist = float(np.sqrt(((target - pos) ** 2).sum()))
-        t_fly = dist / w.speed_mps
-        energy = 0.0
-        if t_fly > 0.0:
-            w.set_uav_leg(self.index, pos, (target - pos) / t_fly)
-            energy += yield from self._spend(t_fly, w.power_move_w)
-            w.set_uav_leg(self.index, target, np.zeros(3))
-        t_hover = w.decision_period_s - t_fly
-        if t_hover > 0.0:
-            energy += yield from self._spend(t_hover, w.power_hover_w)
-        return energy
-
-    def _spend(self, duration_s: float, power_w: float):
-        """Hold a constant power for ``duration_s``; the battery may run out on the way."""
-        env, battery = self.env, self.battery
-        end = env.now + duration_s
+        target = np.clip(pos + unit * (w.vertical_step_m if unit[2] else w.horizontal_step_m), w.lower, w.upper)
+        t_fly = math.dist(target, pos) / w.speed_mps
+        w.set_uav_leg(self.index, pos, target, t_fly)
+        profile = _PowerProfile(env.now, t_fly, w.power_move_w, w.decision_period_s, w.power_hover_w)
         spent = 0.0
         while True:
-            left = end - env.now
-            t_empty = battery.time_to_empty(power_w)
-            wait = min(left, t_empty)
             start = env.now
+            t_empty = profile.time_when_spent(start, self.battery.level_j)
+            wait = min(profile.end_s, t_empty) - start
             self._flying = True
             try:
                 yield env.timeout(wait)
             except simpy.Interrupt as i:
                 self._flying = False
-                self._draw(power_w * (env.now - start))
-                spent += power_w * (env.now - start)
+                spent += self._draw(profile.energy_between(start, env.now))
                 if i.cause[0] == _KILL:
                     raise _Death(i.cause[1]) from None
                 continue  # battery changed: recompute the instant it runs out
             self._flying = False
-            self._draw(power_w * wait)
-            spent += power_w * wait
-            if t_empty <= left:
-                battery.level_j = 0.0
+            spent += self._draw(profile.energy_between(start, env.now))
+            if t_empty <= profile.end_s:
+                self.battery.level_j = 0.0
                 raise _Death("battery")
             return spent
 
-    def _draw(self, energy_j: float) -> None:
+    def _draw(self, energy_j: float) -> float:
         self.battery.draw(energy_j)
         self.record.energy_j += energy_j
+        return energy_j
 
     def _leave(self, death_s: float, cause: str) -> None:
         self.active = False

@@ -8,7 +8,6 @@ devices being added change the answer at a given instant.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import networkx as nx
@@ -139,11 +138,17 @@ class World:
         self._graph_key: tuple[float, int] | None = None
         self._graph = nx.Graph()
 
-        # UAV legs: position p0 at time t0, constant velocity.
+        # UAV legs: from p0 at time t0, constant velocity until t_stop, then still.
         self._uav_p0 = start_positions(s)
         self._uav_vel = np.zeros((self.n_uavs, 3))
         self._uav_t0 = np.zeros(self.n_uavs)
-        self._active = np.ones(self.n_uavs, dtype=bool)
+        self._uav_t_stop = np.zeros(self.n_uavs)
+        self._uav_p1 = self._uav_p0.copy()  # where the current leg ends
+        self._xyz_t: float | None = None
+        self._xyz = self._uav_p0
+        self.active = np.ones(self.n_uavs, dtype=bool)
+        #: others[j]: mask of every UAV but j.
+        self.others = ~np.eye(self.n_uavs, dtype=bool)
 
         self.devices = DeviceField(self.env, self.width_m, self.height_m)
         static_xy, mobile_xy = initial_devices(s, seed)
@@ -176,34 +181,49 @@ class World:
 
     def uav_xyz_now(self) -> np.ndarray:
         """(x, y, h) of every UAV now (m), shape (N, 3); a UAV that left stays where it was."""
-        return self._uav_p0 + self._uav_vel * (self.env.now - self._uav_t0)[:, None]
+        # Legs are continuous, so positions at an instant do not change when a leg starts then.
+        now = self.env.now
+        if self._xyz_t != now:
+            flying = self._uav_p0 + self._uav_vel * (now - self._uav_t0)[:, None]
+            self._xyz = np.where((now >= self._uav_t_stop)[:, None], self._uav_p1, flying)
+            self._xyz.setflags(write=False)
+            self._xyz_t = now
+        return self._xyz
 
     def uav_xy_now(self) -> np.ndarray:
         return self.uav_xyz_now()[:, :2]
 
     def uav_position(self, j: int) -> np.ndarray:
-        return self._uav_p0[j] + self._uav_vel[j] * (self.env.now - self._uav_t0[j])
+        now = self.env.now
+        if now >= self._uav_t_stop[j]:
+            return self._uav_p1[j].copy()
+        return self._uav_p0[j] + self._uav_vel[j] * (now - self._uav_t0[j])
 
-    def set_uav_leg(self, j: int, pos: np.ndarray, vel: np.ndarray) -> None:
-        """UAV ``j`` starts a straight leg now at ``pos`` (m) with velocity ``vel`` (m/s)."""
+    def set_uav_leg(self, j: int, pos: np.ndarray, target: np.ndarray, duration_s: float) -> None:
+        """UAV ``j`` flies in a straight line from ``pos`` now to ``target`` (m) in ``duration_s``
+        (s), then hovers there."""
+        now = self.env.now
         self._uav_p0[j] = pos
-        self._uav_vel[j] = vel
-        self._uav_t0[j] = self.env.now
+        self._uav_p1[j] = target
+        self._uav_vel[j] = (target - pos) / duration_s if duration_s > 0.0 else 0.0
+        self._uav_t0[j] = now
+        self._uav_t_stop[j] = now + duration_s
 
     def active_mask(self) -> np.ndarray:
         """Which UAVs are still flying (a copy)."""
-        return self._active.copy()
+        return self.active.copy()
 
     def any_active(self) -> bool:
-        return bool(self._active.any())
+        return bool(self.active.any())
 
     def live_xyz(self) -> np.ndarray:
-        return self.uav_xyz_now()[self._active]
+        return self.uav_xyz_now()[self.active]
 
     def uav_left(self, j: int, cause: str) -> None:
         """Called by UAV ``j`` as it leaves; ``cause`` is empty after its last step."""
-        self.set_uav_leg(j, self.uav_position(j), np.zeros(3))
-        self._active[j] = False
+        here = self.uav_position(j)
+        self.set_uav_leg(j, here, here, 0.0)
+        self.active[j] = False
         self.version += 1
         if cause:
             self.deaths.append((j, self.env.now, cause))
@@ -214,7 +234,7 @@ class World:
         """Serving UAV index (global) of every device now, -1 if unserved; cached."""
         key = (self.env.now, self.version, self.devices.version)
         if key != self._assoc_key:
-            live = np.flatnonzero(self._active)
+            live = np.flatnonzero(self.active)
             local = associate(self.devices.positions(), self.uav_xyz_now()[live], self.radio)
             self._serving = np.where(local >= 0, live[np.clip(local, 0, None)], -1)
             self._scores = connection_scores(self._serving, self.n_uavs)
@@ -231,13 +251,11 @@ class World:
         key = (self.env.now, self.version)
         if key != self._graph_key:
             g = nx.Graph()
-            live = np.flatnonzero(self._active)
+            live = np.flatnonzero(self.active)
             g.add_nodes_from(live.tolist())
-            xyz = self.uav_xyz_now()
-            rng_m = self.channel.p.range_m
-            for a_i, a in enumerate(live):
-                for b in live[a_i + 1 :]:
-                    if math.dist(xyz[a], xyz[b]) <= rng_m:
-                        g.add_edge(int(a), int(b))
+            xyz = self.uav_xyz_now()[live]
+            d = np.sqrt(((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=2))
+            a, b = np.nonzero(np.triu(d <= self.channel.p.range_m, k=1))
+            g.add_edges_from(zip(live[a].tolist(), live[b].tolist(), strict=True))
             self._graph, self._graph_key = g, key
         return self._graph

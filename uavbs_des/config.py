@@ -168,7 +168,7 @@ SCHEMA: dict[str, Key] = {
     "channel.attenuation_db": _k(number(), -38.46, "dB", "eta, attenuation at 1 m."),
     "channel.path_loss_exponent": _k(number(0, lo_open=True), 2.0, "", "alpha, path-loss exponent."),
     "channel.noise_dbm": _k(number(), -107.0, "dBm", "sigma^2, noise power at a device."),
-    "channel.sinr_threshold_db": _k(number(), -3.0, "dB", "gamma_th, SINR needed to be served."),
+    "channel.sinr_threshold_db": _k(number(), -2.0, "dB", "gamma_th, SINR needed to be served."),
     "energy.blade_profile_power_w": _k(
         number(0), C.BLADE_PROFILE_POWER_W, "W", "P0 of Zeng's model (hover blade profile)."
     ),
@@ -198,7 +198,7 @@ SCHEMA: dict[str, Key] = {
     "devices.mobility": _k(choice(*MOBILITY_MODELS), "random_walk", "", "Model of the mobile devices."),
     "devices.speed_min_mps": _k(number(0, lo_open=True), 1.0, "m/s", "Lowest device speed."),
     "devices.speed_max_mps": _k(number(0, lo_open=True), 5.0, "m/s", "Highest device speed."),
-    "devices.leg_s": _k(number(0, lo_open=True), 20.0, "s", "Duration of a random-walk leg."),
+    "devices.leg_s": _k(number(0, lo_open=True), 30.0, "s", "Duration of a random-walk leg."),
     "devices.pause_max_s": _k(number(0), 10.0, "s", "Longest random-waypoint pause."),
     "broadcast.message_bits": _k(integer(1), 32, "bit", "E, size of one connection-score message."),
     "broadcast.delay_s": _k(number(0), 0.0, "s", "Fixed one-way delay of every message."),
@@ -244,7 +244,7 @@ SCHEMA: dict[str, Key] = {
         "s",
         "Period of the network samples (connected, fairness, area).",
     ),
-    "metrics.area_cell_m": _k(number(0, lo_open=True), 25.0, "m", "Raster cell of the area estimate."),
+    "metrics.area_cell_m": _k(number(0, lo_open=True), 50.0, "m", "Raster cell of the area estimate."),
     "output.trace_messages": _k(boolean, False, "", "Write every message copy to messages.csv."),
 }
 

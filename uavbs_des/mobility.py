@@ -54,8 +54,9 @@ def reflect(pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: float) -
 
 def random_walk_velocity(rng: np.random.Generator, speed_min_mps: float, speed_max_mps: float) -> np.ndarray:
     """Velocity (m/s) of a new RW leg: uniform speed, uniform direction."""
-    speed = rng.uniform(speed_min_mps, speed_max_mps)
-    theta = rng.uniform(0.0, 2.0 * math.pi)
+    u_speed, u_theta = rng.random(2)
+    speed = speed_min_mps + (speed_max_mps - speed_min_mps) * u_speed
+    theta = 2.0 * math.pi * u_theta
     return np.array([speed * math.cos(theta), speed * math.sin(theta)])
 
 

@@ -35,6 +35,7 @@ class Observation:
         neighbour_ages_s: Age (s) of those scores, NaN if none received.
         energy_used_j: Propulsion energy used so far in this episode (J).
         battery_j: Energy left in the battery (J).
+        local_total: C^o, own score plus every neighbour score held (missing ones count 0).
     """
 
     agent: int
@@ -47,11 +48,7 @@ class Observation:
     neighbour_ages_s: np.ndarray
     energy_used_j: float
     battery_j: float
-
-    @property
-    def local_total(self) -> float:
-        """C^o: own score plus every neighbour score received (missing ones count 0)."""
-        return float(self.score + np.nansum(self.neighbour_scores))
+    local_total: float
 
 
 class Policy(Protocol):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,7 +98,7 @@ class StateSpace:
 
     def state(self, obs: Observation) -> tuple[int, ...]:
         """The discrete state of an observation."""
-        x, y, h = obs.position_m
+        x, y, h = obs.position_m.tolist()
         nx_ = max(1, math.ceil(self.width_m / self.cell_m))
         ny_ = max(1, math.ceil(self.height_m / self.cell_m))
         ix = min(max(int(x // self.cell_m), 0), nx_ - 1)
@@ -105,10 +106,10 @@ class StateSpace:
         band = self.altitude_max_m - self.altitude_min_m
         frac = (h - self.altitude_min_m) / band if band > 0 else 0.0
         ih = min(max(int(frac * self.altitude_levels), 0), self.altitude_levels - 1)
-        d = obs.neighbour_distances_m
-        bins = np.searchsorted(self.distance_edges_m, d, side="right")
-        bins[np.isnan(d)] = len(self.distance_edges_m) + 1
-        return (ix, iy, ih, *bins.tolist())
+        gone = len(self.distance_edges_m) + 1
+        edges = self.distance_edges_m
+        dist_bins = [gone if d != d else bisect_right(edges, d) for d in obs.neighbour_distances_m.tolist()]
+        return (ix, iy, ih, *dist_bins)
 
 
 class DQLSIPolicy:
@@ -149,6 +150,15 @@ class DQLSIPolicy:
         self.q = QTable()
         self.learning = True
         self.epsilon = epsilon_start
+        self._memo: tuple[Observation | None, tuple[int, ...]] = (None, ())
+
+    def state(self, obs: Observation) -> tuple[int, ...]:
+        """The discrete state of ``obs`` (remembered for the last observation seen)."""
+        last, st = self._memo
+        if last is not obs:
+            st = self.space.state(obs)
+            self._memo = (obs, st)
+        return st
 
     def begin_episode(self, episode: int, learning: bool) -> None:
         self.learning = learning
@@ -159,12 +169,13 @@ class DQLSIPolicy:
     def act(self, obs: Observation) -> int:
         if self.epsilon > 0.0 and self.rng.random() < self.epsilon:
             return int(self.rng.integers(N_ACTIONS))
-        q = self.q.values(self.space.state(obs))
+        q = self.q.values(self.state(obs))
         best = np.flatnonzero(q == q.max())
         return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
 
     def learn(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
         if not self.learning:
             return
-        target = reward + self.discount * float(self.q.values(self.space.state(next_obs)).max())
-        self.q.update(self.space.state(obs), action, target, self.learning_rate)
+        s = self.state(obs)
+        target = reward + self.discount * float(self.q.values(self.state(next_obs)).max())
+        self.q.update(s, action, target, self.learning_rate)

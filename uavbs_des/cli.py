@@ -1,0 +1,120 @@
+"""Command-line interface: ``uavbs-des run | validate``.
+
+Every user error (a scenario that does not parse, an unknown key, a bad value, a malformed
+``--set``) ends with one line on stderr that starts with ``error:``, exit status 2, and
+nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from uavbs_des import __version__
+from uavbs_des.config import Scenario, ScenarioError, load_scenario
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, like every other user error
+        self.exit(EXIT_USAGE, f"error: {message} (see {self.prog} --help)\n")
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    overrides = list(args.set or [])
+    if getattr(args, "episodes", None) is not None:
+        overrides.append(f"learning.episodes={args.episodes}")
+    if getattr(args, "seed", None) is not None:
+        overrides.append(f"seed={args.seed}")
+    return load_scenario(args.scenario, overrides)
+
+
+def _progress(total_label: str, quiet: bool):
+    if quiet or not sys.stderr.isatty():
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, desc=total_label, unit="episode", file=sys.stderr)
+
+    def update(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    return update, bar
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from uavbs_des.results import write_run
+    from uavbs_des.run import run
+
+    scenario = _scenario(args)
+    seed = scenario["seed"]
+    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-seed{seed}"
+    update, bar = _progress(Path(args.scenario).stem, args.quiet)
+    try:
+        result = run(scenario, seed, progress=update)
+    finally:
+        if bar is not None:
+            bar.close()
+    write_run(result, out)
+    if not args.quiet:
+        s = result.summary()
+        print(
+            f"{Path(args.scenario).stem} seed {seed}: connected {s['connected_fraction']:.1%}, "
+            f"fairness {s['fairness']:.3f}, energy {s['energy_kj_per_agent']:.1f} kJ per agent, "
+            f"{len(s['deaths'])} deaths (means of {s['eval_episodes']} evaluation episodes) -> {out}"
+        )
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    scenario = _scenario(args)
+    print(f"{args.scenario}: ok ({len(scenario.values)} keys, method {scenario['method']})")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="uavbs-des", description="Discrete-event simulator of UAV aerial base stations.")
+    p.add_argument("--version", action="version", version=f"uavbs-des {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def scenario_args(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("scenario", help="scenario TOML file")
+        sp.add_argument(
+            "--set",
+            action="append",
+            metavar="KEY=VALUE",
+            help="override a dotted scenario key, e.g. --set broadcast.loss_probability=0.3 (repeatable)",
+        )
+
+    r = sub.add_parser("run", help="train and evaluate the agents of a scenario")
+    scenario_args(r)
+    r.add_argument("--episodes", type=int, help="learning episodes (learning.episodes)")
+    r.add_argument("--seed", type=int, help="run seed (seed)")
+    r.add_argument("--out", help="output folder (default runs/SCENARIO-seedS)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    r.set_defaults(func=cmd_run)
+
+    v = sub.add_parser("validate", help="check a scenario file without running it")
+    scenario_args(v)
+    v.set_defaults(func=cmd_validate)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
