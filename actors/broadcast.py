@@ -68,7 +68,8 @@ class Impairment:
     center_m: tuple[float, float] | None = None
     radius_m: float = math.inf
 
-    def covers(self, now: float, xy: np.ndarray) -> bool:
+    def covers(self, now: float, xy) -> bool:
+        """Whether it impairs a UAV at ground point ``xy`` (m) at ``now`` (s)."""
         if not self.start_s <= now < self.end_s:
             return False
         if self.center_m is None:
@@ -91,9 +92,13 @@ class Inbox:
 
     def view(self, now: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(scores, ages in s) as of ``now``; NaN where nothing fresh enough was received."""
-        age = now - self.sent_s
-        score = np.where(age <= max_age_s, self.score, np.nan)
-        return score, np.where(np.isnan(score), np.nan, age)
+        age = now - self.sent_s  # NaN where nothing was received
+        score = self.score.copy()
+        if max_age_s != math.inf:
+            stale = age > max_age_s
+            score[stale] = np.nan
+            age[stale] = np.nan
+        return score, age
 
 
 class BroadcastChannel:
@@ -145,7 +150,8 @@ class BroadcastChannel:
         self.max_bits_per_agent_step = max(self.max_bits_per_agent_step, bits)
         # A loss draw and a jitter draw per copy: a fixed use of the stream whatever happens.
         u_loss, u_jitter = self.rng.random((2, k)).tolist()
-        xy = self.world.uav_xy_now() if self.impairments else None
+        xy = self.world.uav_xy_now().tolist() if self.impairments else None
+        arrivals: dict[float, list[int]] = {}  # copies with equal delays share one event
         for j, r in enumerate(receivers):
             p_loss = self._loss_probability(sender, r)
             delay = self.p.delay_s + self.p.delay_jitter_s * u_jitter[j]
@@ -156,31 +162,34 @@ class BroadcastChannel:
             if u_loss[j] < p_loss:
                 self.lost[sender] += 1
                 self._log(now, sender, r, step, "lost", math.nan)
-                continue
+            else:
+                arrivals.setdefault(delay, []).append(r)
+        for delay, group in arrivals.items():
             ev = simpy.Timeout(self.env, delay)
-            ev.callbacks.append(partial(self._arrive, sender, r, score, now, step))
+            ev.callbacks.append(partial(self._arrive, sender, group, score, now, step))
         return k
 
     def _loss_probability(self, sender: int, receiver: int) -> float:
+        """Loss probability of the next copy on a link (advancing its GE state)."""
         if self.p.loss_model == "iid":
             return self.p.loss_probability
         bad = self._ge_bad[sender, receiver]
-        flip = self.p.ge_p_bad_to_good if bad else self.p.ge_p_good_to_bad
-        if self.rng.random() < flip:
+        if self.rng.random() < (self.p.ge_p_bad_to_good if bad else self.p.ge_p_good_to_bad):
             bad = not bad
             self._ge_bad[sender, receiver] = bad
         return self.p.ge_loss_bad if bad else self.p.loss_probability
 
-    def _arrive(self, sender: int, r: int, score: int, sent_s: float, step: int, _ev) -> None:
-        uav = self.world.uavs[r]
-        if uav.active:
-            uav.inbox.receive(sender, score, sent_s)
-            self.delivered[sender] += 1
-            self._log(sent_s, sender, r, step, "delivered", self.env.now)
-        else:
-            self.lost[sender] += 1
-            self.lost_receiver_gone[sender] += 1
-            self._log(sent_s, sender, r, step, "receiver_gone", self.env.now)
+    def _arrive(self, sender: int, receivers: list[int], score: int, sent_s: float, step: int, _ev) -> None:
+        for r in receivers:
+            uav = self.world.uavs[r]
+            if uav.active:
+                uav.inbox.receive(sender, score, sent_s)
+                self.delivered[sender] += 1
+                self._log(sent_s, sender, r, step, "delivered", self.env.now)
+            else:
+                self.lost[sender] += 1
+                self.lost_receiver_gone[sender] += 1
+                self._log(sent_s, sender, r, step, "receiver_gone", self.env.now)
 
     def close(self) -> None:
         """End of episode: copies still in flight can reach nobody, so they count as lost."""

@@ -98,11 +98,14 @@ class DeviceField:
             self._cache_t = now
         return self._cache_xy
 
-    def position_of(self, i: int) -> np.ndarray:
-        """Position (m) of device ``i`` now."""
-        return self.p0[i] + self.vel[i] * (self.env.now - self.t0[i])
+    def position_of(self, i: int) -> tuple[float, float]:
+        """Position (x, y) in m of device ``i`` now."""
+        dt = self.env.now - float(self.t0[i])
+        x0, y0 = self.p0[i].tolist()
+        vx, vy = self.vel[i].tolist()
+        return (x0 + vx * dt, y0 + vy * dt)
 
-    def set_leg(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None:
+    def set_leg(self, i: int, pos, vel) -> None:
         """Device ``i`` starts a new straight leg now, at ``pos`` (m) with ``vel`` (m/s)."""
         self.p0[i] = pos
         self.vel[i] = vel
@@ -127,6 +130,7 @@ def _random_walk(field: DeviceField, i: int, rng: np.random.Generator, m: Mobili
             yield env.timeout(t_border)
             remaining -= t_border
             pos, vel = mob.reflect(field.position_of(i), vel, w, h)
+            pos, vel = tuple(pos.tolist()), tuple(vel.tolist())
 
 
 def _random_waypoint(field: DeviceField, i: int, rng: np.random.Generator, m: MobilityParams):
@@ -134,7 +138,7 @@ def _random_waypoint(field: DeviceField, i: int, rng: np.random.Generator, m: Mo
     while True:
         pause = mob.random_waypoint_pause(rng, m.pause_max_s)
         if pause > 0.0:
-            field.set_leg(i, field.position_of(i), np.zeros(2))
+            field.set_leg(i, field.position_of(i), (0.0, 0.0))
             yield env.timeout(pause)
         pos = np.clip(field.position_of(i), 0.0, [w, h])
         vel, travel = mob.random_waypoint_leg(rng, pos, w, h, m.speed_min_mps, m.speed_max_mps)

@@ -199,7 +199,10 @@ class UAV:
         w, env = self.world, self.env
         pos = w.uav_position(self.index)
         unit = ACTION_UNIT[action]
-        target = np.clip(pos + unit * (w.vertical_step_m if unit[2] else w.horizontal_step_m), w.lower, w.upper)
+        # Staying inside the area and altitude band (np.minimum/maximum: np.clip is slower here).
+        target = np.minimum(
+            np.maximum(pos + unit * (w.vertical_step_m if unit[2] else w.horizontal_step_m), w.lower), w.upper
+        )
         t_fly = math.dist(target, pos) / w.speed_mps
         w.set_uav_leg(self.index, pos, target, t_fly)
         profile = _PowerProfile(env.now, t_fly, w.power_move_w, w.decision_period_s, w.power_hover_w)

@@ -137,6 +137,7 @@ class World:
         self._scores = np.zeros(self.n_uavs, dtype=np.int64)
         self._graph_key: tuple[float, int] | None = None
         self._graph = nx.Graph()
+        self._links: np.ndarray | None = None
 
         # UAV legs: from p0 at time t0, constant velocity until t_stop, then still.
         self._uav_p0 = start_positions(s)
@@ -247,15 +248,21 @@ class World:
         return self._scores
 
     def neighbour_graph(self) -> nx.Graph:
-        """Graph of the flying UAVs now, an edge where two are within broadcast range."""
+        """Graph of the flying UAVs now, an edge where two are within broadcast range.
+
+        Rebuilt only when the set of links changes (the same graph object is returned while
+        it does not), so treat it as read-only.
+        """
         key = (self.env.now, self.version)
         if key != self._graph_key:
-            g = nx.Graph()
-            live = np.flatnonzero(self.active)
-            g.add_nodes_from(live.tolist())
-            xyz = self.uav_xyz_now()[live]
-            d = np.sqrt(((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=2))
-            a, b = np.nonzero(np.triu(d <= self.channel.p.range_m, k=1))
-            g.add_edges_from(zip(live[a].tolist(), live[b].tolist(), strict=True))
-            self._graph, self._graph_key = g, key
+            self._graph_key = key
+            xyz = self.uav_xyz_now()
+            d2 = ((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=2)
+            links = (d2 <= self.channel.p.range_m**2) & self.active[:, None] & self.active[None, :] & self.others
+            if self._links is None or not np.array_equal(links, self._links):
+                g = nx.Graph()
+                g.add_nodes_from(np.flatnonzero(self.active).tolist())
+                a, b = np.nonzero(np.triu(links, k=1))
+                g.add_edges_from(zip(a.tolist(), b.tolist(), strict=True))
+                self._graph, self._links = g, links
         return self._graph

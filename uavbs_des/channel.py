@@ -83,14 +83,24 @@ def associate(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) ->
     m, n = len(ground_xy), len(uav_xyz)
     if n == 0 or m == 0:
         return np.full(m, UNSERVED, dtype=np.int64)
-    g = sinr(ground_xy, uav_xyz, radio)
-    best = g.argmax(axis=1)
-    best_g = g[np.arange(m), best]
+    best, best_g = _best_sinr(ground_xy, uav_xyz, radio)
     serving = np.where(best_g >= radio.threshold, best, UNSERVED)
     counts = np.bincount(serving[serving >= 0], minlength=n)
     if counts.max(initial=0) > radio.max_devices:
         serving = _apply_cap(serving, best_g, n, radio.max_devices)
     return serving
+
+
+def _best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the strongest-SINR UAV of every point and that SINR.
+
+    SINR_j = S_j / (T - S_j + noise) grows with S_j, so the strongest signal gives the
+    strongest SINR and only one SINR per point needs computing.
+    """
+    rx = received_power(ground_xy, uav_xyz, radio)
+    best = rx.argmax(axis=1)
+    strongest = rx[np.arange(len(rx)), best]
+    return best, strongest / (rx.sum(axis=1) - strongest + radio.noise_w)
 
 
 def _apply_cap(serving: np.ndarray, best_g: np.ndarray, n: int, cap: int) -> np.ndarray:
@@ -133,5 +143,5 @@ def area_covered_km2(grid_xy: np.ndarray, cell_km2: float, uav_xyz: np.ndarray, 
     """
     if len(uav_xyz) == 0:
         return 0.0
-    best = sinr(grid_xy, uav_xyz, radio).max(axis=1)
+    _, best = _best_sinr(grid_xy, uav_xyz, radio)
     return float(np.count_nonzero(best >= radio.threshold)) * cell_km2

@@ -52,12 +52,12 @@ def reflect(pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: float) -
     return p, v
 
 
-def random_walk_velocity(rng: np.random.Generator, speed_min_mps: float, speed_max_mps: float) -> np.ndarray:
-    """Velocity (m/s) of a new RW leg: uniform speed, uniform direction."""
+def random_walk_velocity(rng: np.random.Generator, speed_min_mps: float, speed_max_mps: float) -> tuple[float, float]:
+    """Velocity (vx, vy) in m/s of a new RW leg: uniform speed, uniform direction."""
     u_speed, u_theta = rng.random(2)
     speed = speed_min_mps + (speed_max_mps - speed_min_mps) * u_speed
     theta = 2.0 * math.pi * u_theta
-    return np.array([speed * math.cos(theta), speed * math.sin(theta)])
+    return (speed * math.cos(theta), speed * math.sin(theta))
 
 
 def random_waypoint_leg(
