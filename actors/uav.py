@@ -145,7 +145,9 @@ class UAV:
         period = w.broadcast_period_steps
         for step in range(w.max_steps):
             action = self.policy.act(obs)
-            energy = yield from self._fly(action)
+            if isinstance(action, simpy.Event):  # a deferred decision (external control, a command)
+                action = yield from self._hover_until(action)
+            energy = yield from self._fly(int(action))
             score = int(w.scores()[self.index])
             if step % period == 0:
                 w.channel.broadcast(self.index, score, step)
@@ -226,6 +228,21 @@ class UAV:
                 self.battery.level_j = 0.0
                 raise _Death("battery")
             return spent
+
+    def _hover_until(self, decision: simpy.Event):
+        """Hover until ``decision`` fires and return its value; the battery may run out first."""
+        env = self.env
+        start = env.now
+        try:
+            if not decision.triggered:
+                t_empty = self.battery.time_to_empty(self.world.power_hover_w)
+                yield decision | env.timeout(t_empty)
+        finally:  # also when a kill interrupts the wait
+            self._draw(self.world.power_hover_w * (env.now - start))
+        if not decision.triggered:
+            self.battery.level_j = 0.0
+            raise _Death("battery")
+        return decision.value
 
     def _draw(self, energy_j: float) -> float:
         self.battery.draw(energy_j)

@@ -145,9 +145,8 @@ def main() -> None:
             n, dt = fn(scenario)
             rates.append(n / dt)
         best[name] = max(rates)
-        print(
-            f"{name:>6}: {best[name]:9.0f} agent decisions/s  ({n} decisions, runs: {', '.join(f'{r:.0f}' for r in rates)})"
-        )
+        runs = ", ".join(f"{r:.0f}" for r in rates)
+        print(f"{name:>6}: {best[name]:9.0f} agent decisions/s  ({n} decisions, runs: {runs})")
     print(f" ratio: DES reaches {best['des'] / best['plain']:.2f} x the plain loop's rate")
     tracemalloc.start()
     des(scenario)

@@ -249,6 +249,16 @@ SCHEMA: dict[str, Key] = {
 }
 
 
+def schema_markdown() -> str:
+    """The table of every scenario key (README.md holds a copy; a test keeps them equal)."""
+    lines = ["| key | default | unit | meaning |", "|---|---|---|---|"]
+    for key, spec in SCHEMA.items():
+        d = spec.default
+        default = f"{d:.6g}" if isinstance(d, float) else ("[]" if d == [] else repr(d).replace("'", '"'))
+        lines.append(f"| `{key}` | {default} | {spec.unit} | {spec.doc} |")
+    return "\n".join(lines) + "\n"
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario: every key of :data:`SCHEMA` with its value.

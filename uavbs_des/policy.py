@@ -58,7 +58,12 @@ class Policy(Protocol):
         """Called before each episode; ``learning`` is False in evaluation episodes."""
 
     def act(self, obs: Observation) -> int:
-        """Index into :data:`ACTIONS` for the next step."""
+        """Index into :data:`ACTIONS` for the next step.
+
+        A policy that cannot decide at once (an external learner stepping the world, a UAV
+        waiting for a controller's command) may instead return a SimPy event; the UAV waits
+        for it, hovering (and drawing hover power) meanwhile, and takes its value as the action.
+        """
 
     def learn(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
         """One transition; a policy ignores it in evaluation episodes."""

@@ -17,7 +17,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from uavbs_des.run import AGENT_COLUMNS, EPISODE_COLUMNS, RunResult
+from uavbs_des.run import AGENT_COLUMNS, EPISODE_COLUMNS, SAMPLE_COLUMNS, RunResult
 
 MESSAGE_COLUMNS = ("episode", "sent_s", "sender", "receiver", "step", "bits", "outcome", "arrival_s")
 
@@ -74,7 +74,8 @@ def json_text(obj: Any) -> str:
 
 
 def write_run(result: RunResult, out_dir: str | Path) -> list[Path]:
-    """Write ``episodes.csv``, ``overall.csv``, ``summary.json`` (and ``messages.csv``).
+    """Write ``episodes.csv``, ``overall.csv``, ``samples.csv``, ``summary.json`` (and
+    ``messages.csv`` when tracing).
 
     Returns:
         The paths written.
@@ -84,6 +85,7 @@ def write_run(result: RunResult, out_dir: str | Path) -> list[Path]:
     files = {
         "episodes.csv": csv_text(AGENT_COLUMNS, result.agent_rows),
         "overall.csv": csv_text(EPISODE_COLUMNS, result.episode_rows),
+        "samples.csv": csv_text(SAMPLE_COLUMNS, result.sample_rows),
     }
     if result.scenario["output.trace_messages"]:
         files["messages.csv"] = csv_text(MESSAGE_COLUMNS, result.message_rows)

@@ -39,6 +39,7 @@ AGENT_COLUMNS = (
     "messages_lost",
     "bits",
 )
+SAMPLE_COLUMNS = ("episode", "phase", "time_s", "connected_fraction", "fairness", "area_km2", "live_uavs")
 EPISODE_COLUMNS = (
     "episode",
     "phase",
@@ -65,6 +66,7 @@ class RunResult:
         seed: The run seed.
         agent_rows: One dict per (episode, agent), keys :data:`AGENT_COLUMNS`.
         episode_rows: One dict per episode, keys :data:`EPISODE_COLUMNS`.
+        sample_rows: The network samples of every episode, keys :data:`SAMPLE_COLUMNS`.
         deaths: ``{agent, episode, time_s, cause}`` for every death.
         message_rows: Every message copy (only with ``output.trace_messages``).
         policies: The trained policies.
@@ -74,6 +76,7 @@ class RunResult:
     seed: int
     agent_rows: list[dict[str, Any]] = field(default_factory=list)
     episode_rows: list[dict[str, Any]] = field(default_factory=list)
+    sample_rows: list[dict[str, Any]] = field(default_factory=list)
     deaths: list[dict[str, Any]] = field(default_factory=list)
     message_rows: list[tuple] = field(default_factory=list)
     policies: list[Policy] = field(default_factory=list)
@@ -214,6 +217,11 @@ def run(
         agents, overall = episode_rows(world, phase)
         result.agent_rows.extend(agents)
         result.episode_rows.append(overall)
+        smp = world.monitor.samples
+        result.sample_rows.extend(
+            {"episode": ep, "phase": phase, **{k: getattr(smp, k)[i] for k in SAMPLE_COLUMNS[2:]}}
+            for i in range(len(smp.time_s))
+        )
         result.deaths.extend({"agent": j, "episode": ep, "time_s": t, "cause": c} for j, t, c in world.deaths)
         if world.channel.trace is not None:
             result.message_rows.extend((ep, *m) for m in world.channel.trace)
