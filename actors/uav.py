@@ -105,6 +105,8 @@ class UAV:
         self.record = AgentRecord()
         self.active = True
         self._flying = False
+        self._profile: _PowerProfile | None = None  # power being drawn now, if any
+        self._settled_s = 0.0  # energy is drawn up to this instant
         self.process = self.env.process(self._run())
 
     # --- hooks for events (failures, faults) ---------------------------------------------
@@ -120,6 +122,7 @@ class UAV:
         """A battery fault: lose ``fraction`` of the remaining charge now; returns J lost."""
         if not self.active:
             return 0.0
+        self._settle()  # the energy flown so far leaves the battery before the fault
         lost = self.battery.drain_fraction(fraction)
         if self._flying:  # the instant of exhaustion moved: let the flight recompute it
             self.process.interrupt((_BATTERY_CHANGED, ""))
@@ -193,56 +196,66 @@ class UAV:
         )
 
     def _fly(self, action: int):
-        """Fly one action and hover out the period; returns its energy (J).
-
-        One timeout per step, unless the battery runs out (the UAV dies at that instant) or an
-        interrupt (a kill, a battery fault) arrives on the way. Raises _Death.
-        """
-        w, env = self.world, self.env
+        """Fly one action and hover out the period; returns its energy (J). Raises _Death."""
+        w = self.world
         pos = w.uav_position(self.index)
         unit = ACTION_UNIT[action]
         # Staying inside the area and altitude band (np.minimum/maximum: np.clip is slower here).
-        target = np.minimum(
-            np.maximum(pos + unit * (w.vertical_step_m if unit[2] else w.horizontal_step_m), w.lower), w.upper
-        )
+        step = w.vertical_step_m if unit[2] else w.horizontal_step_m
+        target = np.minimum(np.maximum(pos + unit * step, w.lower), w.upper)
         t_fly = math.dist(target, pos) / w.speed_mps
         w.set_uav_leg(self.index, pos, target, t_fly)
-        profile = _PowerProfile(env.now, t_fly, w.power_move_w, w.decision_period_s, w.power_hover_w)
-        spent = 0.0
-        while True:
-            start = env.now
-            t_empty = profile.time_when_spent(start, self.battery.level_j)
-            wait = min(profile.end_s, t_empty) - start
-            self._flying = True
-            try:
-                yield env.timeout(wait)
-            except simpy.Interrupt as i:
-                self._flying = False
-                spent += self._draw(profile.energy_between(start, env.now))
-                if i.cause[0] == _KILL:
-                    raise _Death(i.cause[1]) from None
-                continue  # battery changed: recompute the instant it runs out
-            self._flying = False
-            spent += self._draw(profile.energy_between(start, env.now))
-            if t_empty <= profile.end_s:
-                self.battery.level_j = 0.0
-                raise _Death("battery")
-            return spent
+        before = self.record.energy_j
+        profile = _PowerProfile(self.env.now, t_fly, w.power_move_w, w.decision_period_s, w.power_hover_w)
+        yield from self._draw_power(profile, None)
+        return self.record.energy_j - before
 
     def _hover_until(self, decision: simpy.Event):
         """Hover until ``decision`` fires and return its value; the battery may run out first."""
-        env = self.env
-        start = env.now
-        try:
-            if not decision.triggered:
-                t_empty = self.battery.time_to_empty(self.world.power_hover_w)
-                yield decision | env.timeout(t_empty)
-        finally:  # also when a kill interrupts the wait
-            self._draw(self.world.power_hover_w * (env.now - start))
         if not decision.triggered:
-            self.battery.level_j = 0.0
-            raise _Death("battery")
+            hover = _PowerProfile(self.env.now, 0.0, 0.0, math.inf, self.world.power_hover_w)
+            yield from self._draw_power(hover, decision)
         return decision.value
+
+    def _draw_power(self, profile: _PowerProfile, until: simpy.Event | None):
+        """Draw ``profile``'s power until its end (or until ``until`` fires).
+
+        One timeout per call, unless the battery runs out (the UAV dies at that exact instant)
+        or an interrupt arrives: a kill (raises _Death) or a battery fault (the instant the
+        battery runs out is recomputed). Energy is drawn as it is settled (:meth:`_settle`).
+        """
+        env = self.env
+        self._profile, self._settled_s = profile, env.now
+        try:
+            while True:
+                t_empty = profile.time_when_spent(env.now, self.battery.level_j)
+                wake = min(profile.end_s, t_empty)
+                self._flying = True
+                try:
+                    timer = env.timeout(wake - env.now)
+                    yield timer if until is None else (until | timer)
+                except simpy.Interrupt as i:
+                    self._settle()
+                    if i.cause[0] == _KILL:
+                        raise _Death(i.cause[1]) from None
+                    continue  # battery changed: recompute the instant it runs out
+                self._settle()
+                if until is not None and until.triggered:
+                    return
+                if t_empty <= profile.end_s:
+                    self.battery.level_j = 0.0
+                    raise _Death("battery")
+                return
+        finally:
+            self._flying = False
+            self._profile = None
+
+    def _settle(self) -> None:
+        """Draw the energy of the current power profile from the last settlement up to now."""
+        now = self.env.now
+        if self._profile is not None and now > self._settled_s:
+            self._draw(self._profile.energy_between(self._settled_s, now))
+            self._settled_s = now
 
     def _draw(self, energy_j: float) -> float:
         self.battery.draw(energy_j)

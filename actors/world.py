@@ -237,7 +237,8 @@ class World:
         if key != self._assoc_key:
             live = np.flatnonzero(self.active)
             local = associate(self.devices.positions(), self.uav_xyz_now()[live], self.radio)
-            self._serving = np.where(local >= 0, live[np.clip(local, 0, None)], -1)
+            # local indexes the live UAVs; map it back to UAV indices (-1 stays -1).
+            self._serving = np.concatenate([live, [-1]])[local]
             self._scores = connection_scores(self._serving, self.n_uavs)
             self._assoc_key = key
         return self._serving

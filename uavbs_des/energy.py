@@ -51,7 +51,7 @@ def propulsion_power(speed_mps: ArrayLike, params: RotorcraftParams = ZENG) -> f
     """Propulsion power of a rotary-wing UAV in level flight.
 
     Args:
-        speed_mps: Flight speed V (m/s), a float or an array; must be >= 0.
+        speed_mps: Flight speed V (m/s), a float or an array; must be >= 0 (not NaN).
         params: Propulsion constants; Zeng et al.'s by default.
 
     Returns:
@@ -59,8 +59,8 @@ def propulsion_power(speed_mps: ArrayLike, params: RotorcraftParams = ZENG) -> f
         P(0) = 168.48 W (hover) with the default constants.
     """
     v = np.asarray(speed_mps, dtype=float)
-    if np.any(v < 0):
-        raise ValueError("speed_mps must be >= 0")
+    if not np.all(v >= 0):  # also catches NaN
+        raise ValueError("speed_mps must be a number >= 0")
     p = params
     v2 = v * v
     v0_2 = p.induced_velocity_mps**2

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-# A reflected device is put back this far inside the border, so that the next leg starts inside.
+# A point this close to the border counts as on it (legs end there up to rounding).
 _EPS_M = 1e-9
 
 

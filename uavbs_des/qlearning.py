@@ -52,7 +52,7 @@ class QTable:
         self.rows: dict[tuple[int, ...], np.ndarray] = {}
 
     def values(self, state: tuple[int, ...]) -> np.ndarray:
-        """Q(s, .) (read-only view; zeros for an unvisited state)."""
+        """Q(s, .): the stored row itself (do not modify it), or read-only zeros if unvisited."""
         row = self.rows.get(state)
         return _ZEROS if row is None else row
 

@@ -12,21 +12,24 @@ import zlib
 
 import numpy as np
 
+_INT, _STR = 0, 1
 
-def _key_word(part: int | str) -> int:
-    if isinstance(part, bool) or not isinstance(part, (int, str)):
+
+def _key_words(part: int | str) -> tuple[int, int]:
+    """Two 32-bit words per key part, (type tag, value), so that no two keys share a stream."""
+    if isinstance(part, (bool, np.bool_)) or not isinstance(part, (int, np.integer, str)):
         raise TypeError(f"stream key parts are int or str, got {part!r}")
-    if isinstance(part, int):
-        if part < 0:
-            raise ValueError("stream key integers must be >= 0")
-        return part
-    # crc32 is stable across processes and Python versions (hash() is salted per process).
-    return zlib.crc32(part.encode()) | (1 << 32)  # tagged so that "3" and 3 differ
+    if isinstance(part, str):
+        # crc32 is stable across processes and Python versions (hash() is salted per process).
+        return (_STR, zlib.crc32(part.encode()))
+    if not 0 <= part < 2**32:
+        raise ValueError(f"stream key integers must be in [0, 2**32), got {part}")
+    return (_INT, int(part))
 
 
 def seed_sequence(seed: int, *key: int | str) -> np.random.SeedSequence:
     """The SeedSequence of stream ``key`` in the run of ``seed``."""
-    return np.random.SeedSequence(entropy=seed, spawn_key=tuple(_key_word(k) for k in key))
+    return np.random.SeedSequence(entropy=seed, spawn_key=tuple(w for k in key for w in _key_words(k)))
 
 
 def stream(seed: int, *key: int | str) -> np.random.Generator:

@@ -1,0 +1,297 @@
+"""Device kinematics (Camp, Boleng & Davies 2002) and the known statistics of RW and RWP.
+
+The drivers below chain legs exactly as ``actors/devices.py`` does (``_random_walk``,
+``_random_waypoint``), but in plain Python with a clock instead of SimPy, and record every leg
+as (start position, velocity, start time, duration).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from uavbs_des import mobility as mob
+
+
+class Legs:
+    """A one-device stand-in for ``DeviceField``: the current leg and the record of all legs."""
+
+    def __init__(self, pos):
+        self.t = 0.0
+        self.p0 = np.array(pos, dtype=float)
+        self.vel = np.zeros(2)
+        self.t0 = 0.0
+        self.rec_p0, self.rec_vel, self.rec_t0 = [], [], []
+
+    def position(self) -> np.ndarray:
+        return self.p0 + self.vel * (self.t - self.t0)
+
+    def set_leg(self, pos, vel) -> None:
+        self.p0, self.vel, self.t0 = np.array(pos, dtype=float), np.array(vel, dtype=float), self.t
+        self.rec_p0.append(self.p0)
+        self.rec_vel.append(self.vel)
+        self.rec_t0.append(self.t)
+
+    def arrays(self):
+        """(p0, vel, t0, duration) of every recorded leg; the last one ends at the clock."""
+        t0 = np.array(self.rec_t0)
+        dur = np.diff(np.append(t0, self.t))
+        return np.array(self.rec_p0), np.array(self.rec_vel), t0, dur
+
+
+def drive_random_waypoint(rng, legs: Legs, w, h, vmin, vmax, pause_max, n_legs):
+    """``actors.devices._random_waypoint``: pause, then travel to a uniform destination."""
+    for _ in range(n_legs):
+        pause = mob.random_waypoint_pause(rng, pause_max)
+        if pause > 0.0:
+            legs.set_leg(legs.position(), np.zeros(2))
+            legs.t += pause
+        pos = np.clip(legs.position(), 0.0, [w, h])
+        vel, travel = mob.random_waypoint_leg(rng, pos, w, h, vmin, vmax)
+        legs.set_leg(pos, vel)
+        legs.t += travel
+
+
+def drive_random_walk(rng, legs: Legs, w, h, vmin, vmax, leg_s, n_legs):
+    """``actors.devices._random_walk``: a fixed-time leg, reflected at the border."""
+    for _ in range(n_legs):
+        vel = mob.random_walk_velocity(rng, vmin, vmax)
+        pos = legs.position()
+        remaining = leg_s
+        for _guard in range(10_000):
+            legs.set_leg(pos, vel)
+            t_border = mob.time_to_border(pos, vel, w, h)
+            if remaining <= t_border:
+                legs.t += remaining
+                break
+            legs.t += t_border
+            remaining -= t_border
+            pos, vel = mob.reflect(legs.position(), vel, w, h)
+        else:
+            raise AssertionError("random-walk leg never ended")
+
+
+def sample_positions(p0, vel, t0, times):
+    """Positions at the given instants, from the recorded legs (as DeviceField.positions)."""
+    k = np.searchsorted(t0, times, side="right") - 1
+    return mob.positions_at(p0[k], vel[k], t0[k], times)
+
+
+# --- hand cases ----------------------------------------------------------------------------
+
+
+def test_positions_at():
+    p0 = np.array([[0.0, 0.0], [10.0, 20.0]])
+    vel = np.array([[1.0, 2.0], [-1.0, 0.0]])
+    t0 = np.array([0.0, 5.0])
+    np.testing.assert_allclose(mob.positions_at(p0, vel, t0, 10.0), [[10.0, 20.0], [5.0, 20.0]])
+
+
+@pytest.mark.parametrize(
+    ("pos", "vel", "expected"),
+    [
+        ([10.0, 50.0], [2.0, 0.0], 45.0),  # east wall at x = 100
+        ([10.0, 50.0], [-1.0, 0.0], 10.0),  # west wall
+        ([10.0, 50.0], [-1.0, -2.0], 10.0),  # west at 10 s before south at 25 s
+        ([10.0, 50.0], [0.0, -5.0], 10.0),  # south wall
+        ([30.0, 190.0], [1.0, 4.0], 2.5),  # north wall at y = 200
+        ([100.0, 50.0], [1.0, 0.0], 0.0),  # on the border, heading out
+        ([10.0, 50.0], [0.0, 0.0], math.inf),  # not moving
+    ],
+)
+def test_time_to_border(pos, vel, expected):
+    assert mob.time_to_border(np.array(pos), np.array(vel), 100.0, 200.0) == pytest.approx(expected)
+
+
+@pytest.mark.parametrize(
+    ("pos", "vel", "exp_pos", "exp_vel"),
+    [
+        ([100.0, 50.0], [3.0, 1.0], [100.0, 50.0], [-3.0, 1.0]),  # east wall
+        ([0.0, 50.0], [-3.0, 1.0], [0.0, 50.0], [3.0, 1.0]),  # west wall
+        ([40.0, 200.0], [1.0, 2.0], [40.0, 200.0], [1.0, -2.0]),  # north wall
+        ([40.0, 0.0], [1.0, -2.0], [40.0, 0.0], [1.0, 2.0]),  # south wall
+        ([0.0, 0.0], [-1.0, -1.0], [0.0, 0.0], [1.0, 1.0]),  # corner: both flip
+        ([100.0, 50.0], [-3.0, 1.0], [100.0, 50.0], [-3.0, 1.0]),  # at the wall but heading in
+        ([50.0, 50.0], [3.0, -1.0], [50.0, 50.0], [3.0, -1.0]),  # inside: unchanged
+        ([100.0 + 1e-12, 50.0], [2.0, 0.0], [100.0, 50.0], [-2.0, 0.0]),  # overshoot: clamped
+        ([-0.5, 250.0], [0.0, 0.0], [0.0, 200.0], [0.0, 0.0]),  # outside: clamped
+    ],
+)
+def test_reflect(pos, vel, exp_pos, exp_vel):
+    p, v = mob.reflect(np.array(pos), np.array(vel), 100.0, 200.0)
+    np.testing.assert_allclose(p, exp_pos)
+    np.testing.assert_allclose(v, exp_vel)
+
+
+def test_reflect_does_not_modify_inputs():
+    pos, vel = np.array([100.0, 50.0]), np.array([3.0, 1.0])
+    mob.reflect(pos, vel, 100.0, 100.0)
+    assert vel.tolist() == [3.0, 1.0]
+
+
+def test_random_walk_velocity_ranges():
+    rng = np.random.default_rng(1)
+    v = np.array([mob.random_walk_velocity(rng, 1.0, 5.0) for _ in range(4000)])
+    speed = np.hypot(v[:, 0], v[:, 1])
+    assert speed.min() >= 1.0 and speed.max() <= 5.0
+    # Uniform direction: each of the 4 quadrants of headings has 1/4; sd sqrt(.25*.75/4000) = 0.007.
+    quad = (np.arctan2(v[:, 1], v[:, 0]) // (math.pi / 2)).astype(int) % 4
+    np.testing.assert_allclose(np.bincount(quad, minlength=4) / 4000, 0.25, atol=0.035)
+
+
+def test_random_waypoint_leg_reaches_a_destination_inside():
+    rng = np.random.default_rng(2)
+    pos = np.array([10.0, 20.0])
+    for _ in range(500):
+        vel, travel = mob.random_waypoint_leg(rng, pos, 300.0, 100.0, 2.0, 4.0)
+        assert 2.0 - 1e-12 <= math.hypot(*vel) <= 4.0 + 1e-12
+        dest = pos + vel * travel
+        assert -1e-9 <= dest[0] <= 300.0 + 1e-9 and -1e-9 <= dest[1] <= 100.0 + 1e-9
+
+
+def test_random_waypoint_pause():
+    rng = np.random.default_rng(3)
+    assert mob.random_waypoint_pause(rng, 0.0) == 0.0
+    p = [mob.random_waypoint_pause(rng, 10.0) for _ in range(2000)]
+    assert min(p) >= 0.0 and max(p) <= 10.0
+    # Uniform mean 5, sd of the mean 10/sqrt(12)/sqrt(2000) = 0.065.
+    assert np.mean(p) == pytest.approx(5.0, abs=0.3)
+
+
+# --- random walk: reflection keeps the device inside; uniform is stationary -----------------
+
+
+def test_random_walk_stays_inside_with_many_reflections():
+    # A small area and fast devices: about 4 reflections per leg.
+    w, h = 100.0, 60.0
+    rng = np.random.default_rng(4)
+    legs = Legs([50.0, 30.0])
+    drive_random_walk(rng, legs, w, h, 10.0, 30.0, 10.0, 1500)
+    p0, vel, t0, dur = legs.arrays()
+    assert len(p0) > 3 * 1500  # reflections did happen
+    ends = p0 + vel * dur[:, None]
+    for pts in (p0, ends):
+        assert pts[:, 0].min() >= -1e-9 and pts[:, 0].max() <= w + 1e-9
+        assert pts[:, 1].min() >= -1e-9 and pts[:, 1].max() <= h + 1e-9
+    times = np.linspace(0.0, legs.t, 20001)
+    xy = sample_positions(p0, vel, t0, times)
+    assert xy[:, 0].min() >= -1e-9 and xy[:, 0].max() <= w + 1e-9
+    assert xy[:, 1].min() >= -1e-9 and xy[:, 1].max() <= h + 1e-9
+    # A reflection keeps the speed; all legs have speeds in [vmin, vmax].
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    assert speed.min() >= 10.0 - 1e-9 and speed.max() <= 30.0 + 1e-9
+    # Total time is exactly n legs of 10 s.
+    assert legs.t == pytest.approx(1500 * 10.0)
+
+
+def test_random_walk_keeps_uniform_uniform():
+    # Specular reflection preserves (uniform position x isotropic velocity), and each new leg
+    # redraws an isotropic velocity, so devices started uniform are uniform at any later time.
+    # 2000 independent devices -> the fraction in the central quarter-area square is binomial
+    # with p = 1/4, sd = sqrt(p (1-p) / 2000) = 0.0097; tolerance 4 sd. RWP would put ~0.42 there.
+    w = h = 100.0
+    rng = np.random.default_rng(5)
+    n = 2000
+    final = np.empty((n, 2))
+    for i in range(n):
+        legs = Legs(rng.uniform(0.0, w, 2))
+        drive_random_walk(rng, legs, w, h, 1.0, 5.0, 20.0, 6)
+        final[i] = legs.position()
+    inside = np.all(np.abs(final - 50.0) <= 25.0, axis=1).mean()
+    assert inside == pytest.approx(0.25, abs=4 * math.sqrt(0.25 * 0.75 / n))
+
+
+# --- random waypoint: Bettstetter's density, mean leg length, time-average speed ------------
+
+
+def chained_rwp(seed, n_legs, a, vmin, vmax):
+    rng = np.random.default_rng(seed)
+    legs = Legs(rng.uniform(0.0, a, 2))
+    drive_random_waypoint(rng, legs, a, a, vmin, vmax, 0.0, n_legs)
+    return legs
+
+
+def test_rwp_mean_leg_length():
+    # The mean distance between two uniform points of a unit square is 0.521405 (sd 0.2479).
+    # Leg k and leg k+1 share an endpoint; legs two apart are independent, so the variance of the
+    # mean is at most (1 + 2 rho_1) sd^2 / n <= 3 sd^2 / n. n = 20000 -> 3.0e-3 a; tolerance 4x that.
+    a, n = 1000.0, 20000
+    legs = chained_rwp(6, n, a, 1.0, 5.0)
+    p0, vel, t0, dur = legs.arrays()
+    length = np.hypot(vel[:, 0], vel[:, 1]) * dur
+    np.testing.assert_allclose(p0[1:], p0[:-1] + vel[:-1] * dur[:-1, None], atol=1e-6)  # legs are chained
+    tol = 4 * 0.2479 * math.sqrt(3.0 / n)
+    assert length.mean() / a == pytest.approx(0.5214, abs=tol)
+
+
+def test_rwp_time_average_speed():
+    # With zero pause, time-average speed = sum D / sum (D / V) -> E[D] / (E[D] E[1/V]) = 1 / E[1/V]
+    # = (vmax - vmin) / ln(vmax / vmin) = 2.485 for [1, 5] m/s (the naive mean speed is 3).
+    # Standard error of the ratio estimator by the delta method, from the sample itself, inflated
+    # by sqrt(3) for the lag-1 dependence of chained legs; tolerance 4 standard errors.
+    vmin, vmax, n = 1.0, 5.0, 20000
+    legs = chained_rwp(7, n, 1000.0, vmin, vmax)
+    _, vel, _, dur = legs.arrays()
+    dist = np.hypot(vel[:, 0], vel[:, 1]) * dur
+    ratio = dist.sum() / dur.sum()
+    se = math.sqrt(3.0) * np.std(dist - ratio * dur, ddof=1) / (math.sqrt(n) * dur.mean())
+    expected = (vmax - vmin) / math.log(vmax / vmin)
+    assert 4 * se < (3.0 - expected) / 4  # the test can tell the naive mean speed apart
+    assert ratio == pytest.approx(expected, abs=4 * se)
+    assert legs.t == pytest.approx(dur.sum())
+
+
+def test_rwp_stationary_density():
+    """Time-average fraction of a device's time in the central square of side a/5.
+
+    Bettstetter, Resta & Santi (2003): f(x, y) ~ (36/a^6)(x^2 - a^2/4)(y^2 - a^2/4), centred
+    coordinates, i.e. 2.25x uniform at the centre. Integrated over the central a/5 square it gives
+    2.190x uniform. The product form is an approximation: a 2e7-leg Monte Carlo with exact
+    segment clipping (run offline) gives 2.129x for the true RWP, so the tolerance is 0.08 for the
+    approximation plus 4 standard errors. The standard error comes from 20 batch means of 2000
+    chained legs each (batches are independent but for one shared endpoint).
+    Corner square of side a/10: the product form is poor there (0.078x uniform); the same offline
+    Monte Carlo gives 0.187x, which is what this checks (0.01 for the Monte Carlo plus 4 SE).
+    """
+    a, n, batches = 1000.0, 40000, 20
+    legs = chained_rwp(8, n, a, 10.0, 10.0)  # speed does not change the spatial density
+    p0, vel, t0, dur = legs.arrays()
+    times = np.arange(0.0, legs.t, 2.0)  # ~ 26 samples per leg
+    xy = sample_positions(p0, vel, t0, times)
+    assert xy.min() >= -1e-6 and xy.max() <= a + 1e-6
+    centre = np.all(np.abs(xy - a / 2) <= a / 10, axis=1)
+    corner = np.all(xy <= a / 10, axis=1)
+
+    def integral(lo, hi):  # of (x^2 - 1/4) over [lo, hi], unit square, centred coordinates
+        return (hi**3 - lo**3) / 3 - (hi - lo) / 4
+
+    uniform_centre = (1 / 5) ** 2
+    formula_centre = 36 * integral(-0.1, 0.1) ** 2 / uniform_centre
+    formula_corner = 36 * integral(-0.5, -0.4) ** 2 / (1 / 10) ** 2
+    assert formula_centre == pytest.approx(2.190, abs=5e-4)
+
+    leg_of_sample = np.searchsorted(t0, times, side="right") - 1
+    batch = leg_of_sample * batches // n
+    per_batch = np.array([centre[batch == b].mean() for b in range(batches)]) / uniform_centre
+    ratio = centre.mean() / uniform_centre
+    se = per_batch.std(ddof=1) / math.sqrt(batches)
+    assert se < 0.05
+    assert ratio == pytest.approx(formula_centre, abs=0.08 + 4 * se)
+    corner_ratio = corner.mean() / (1 / 10) ** 2
+    corner_se = np.array([corner[batch == b].mean() for b in range(batches)]).std(ddof=1) / (1 / 10) ** 2
+    corner_se /= math.sqrt(batches)
+    assert corner_se < 0.05
+    assert corner_ratio == pytest.approx(0.187, abs=0.01 + 4 * corner_se)
+    assert formula_corner < corner_ratio  # the approximation under-weights the corners
+
+
+def test_rwp_with_pauses_chains_pause_legs():
+    rng = np.random.default_rng(9)
+    legs = Legs([500.0, 500.0])
+    drive_random_waypoint(rng, legs, 1000.0, 1000.0, 1.0, 5.0, 10.0, 200)
+    p0, vel, t0, dur = legs.arrays()
+    still = np.all(vel == 0.0, axis=1)
+    # Pause legs and travel legs alternate (a pause of exactly 0 has probability 0).
+    assert still[::2].all() and not still[1::2].any()
+    assert dur[still].max() <= 10.0
+    assert 0.0 < dur[still].mean() < 10.0
