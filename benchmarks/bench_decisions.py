@@ -5,9 +5,9 @@
 
 The DES figure is the run API on the scenario (learning and evaluation episodes, all actors,
 monitor included). The reference is a plain synchronous numpy loop doing the same work per
-step -- the same models (association, Zeng power, DQLSI policy, Eq. 8 reward), devices moved
-vectorised every step, every agent's score shared instantly -- but no SimPy, no channel, no
-batteries that die mid-step. Both run in the same process, one after the other, so their ratio
+step -- the same models (association, Zeng power, DQLSI policy, Eq. 8 reward, the network
+samples), devices moved vectorised every step, every agent's score shared instantly -- but no
+SimPy, no channel, no batteries that die mid-step. Both run in the same process, one after the other, so their ratio
 is what to compare across machines; the absolute numbers depend on the machine's load.
 """
 
@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from actors.world import initial_devices, radio_params, rotor_params, start_positions
-from uavbs_des.channel import associate, connection_scores
+from uavbs_des.channel import area_covered_km2, associate, connection_scores, coverage_grid
 from uavbs_des.config import load_scenario
 from uavbs_des.energy import propulsion_power
+from uavbs_des.metrics import connected_fraction, jain_fairness
 from uavbs_des.policy import ACTION_UNIT, Observation
 from uavbs_des.reward import dqlsi_reward
 from uavbs_des.run import make_policies, run
@@ -53,6 +54,9 @@ def plain_loop(scenario) -> tuple[int, float]:
     size = upper[:2]
     static_xy, mobile_xy = initial_devices(s, seed)
     policies = make_policies(s, seed)
+    grid, cell_km2 = coverage_grid(s["area.width_m"], s["area.height_m"], s["metrics.area_cell_m"])
+    sample_every = max(1, round(s["metrics.sample_period_s"] / s["uavs.decision_period_s"]))
+    samples = []
     decisions, t0 = 0, time.perf_counter()
     episodes = s["learning.episodes"] + s["learning.eval_episodes"]
     for ep in range(episodes):
@@ -94,7 +98,11 @@ def plain_loop(scenario) -> tuple[int, float]:
             vel[out] = -vel[out]
             mob = np.clip(mob, 0, size)
             devices = np.concatenate([static_xy, mob])
-            scores = connection_scores(associate(devices, xyz[alive], radio), n)
+            serving = associate(devices, xyz[alive], radio)
+            scores = connection_scores(serving, n)
+            if step % sample_every == 0:  # the monitor's network sample
+                area = area_covered_km2(grid, cell_km2, xyz[alive], radio)
+                samples.append((connected_fraction(serving), jain_fairness(scores), area))
             full = np.zeros(n, dtype=np.int64)
             full[np.flatnonzero(alive)] = scores[: alive.sum()]
             for j in np.flatnonzero(alive):
