@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import math
-
 
 class Battery:
     """Energy store (J) of one UAV.
 
-    The UAV actor draws energy at the end of each interval it flies; :meth:`time_to_empty`
-    gives the exact instant at which a constant power would exhaust it.
+    The UAV actor settles the energy it flies (at the end of each interval, or when
+    interrupted) and computes from its power profile the exact instant the level reaches 0.
 
     Args:
         capacity_j: Initial charge (J).
@@ -18,14 +16,6 @@ class Battery:
     def __init__(self, capacity_j: float) -> None:
         self.capacity_j = float(capacity_j)
         self.level_j = float(capacity_j)
-
-    @property
-    def empty(self) -> bool:
-        return self.level_j <= 0.0
-
-    def time_to_empty(self, power_w: float) -> float:
-        """Seconds until empty at a constant power (W); inf for zero power."""
-        return self.level_j / power_w if power_w > 0.0 else math.inf
 
     def draw(self, energy_j: float) -> None:
         """Take ``energy_j`` (J) out; the level never goes below 0."""

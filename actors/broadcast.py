@@ -108,7 +108,8 @@ class BroadcastChannel:
         sent, delivered, lost, lost_receiver_gone, bits: Per-sender counters (copies; bits).
         max_bits_per_agent_step: Largest bit cost of one agent's broadcast in one step.
         trace: Every copy as (sent_s, sender, receiver, step, bits, outcome, arrival_s) when
-            tracing is on, else None.
+            tracing is on, else None; outcome is delivered, lost, receiver_gone (it reached a
+            UAV no longer flying) or in_flight_at_end (the episode ended first).
     """
 
     def __init__(self, world: World, params: BroadcastParams, rng: np.random.Generator, trace: bool = False) -> None:
@@ -126,6 +127,7 @@ class BroadcastChannel:
         self.impairments: list[Impairment] = []
         self._ge_bad = np.zeros((n, n), dtype=bool)
         self.trace: list[tuple] | None = [] if trace else None
+        self._in_flight: dict[simpy.Event, tuple] = {}  # tracing only: copies not yet arrived
 
     @property
     def bit_budget(self) -> int:
@@ -167,6 +169,8 @@ class BroadcastChannel:
         for delay, group in arrivals.items():
             ev = simpy.Timeout(self.env, delay)
             ev.callbacks.append(partial(self._arrive, sender, group, score, now, step))
+            if self.trace is not None:
+                self._in_flight[ev] = (now, sender, group, step)
         return k
 
     def _loss_probability(self, sender: int, receiver: int) -> float:
@@ -179,7 +183,9 @@ class BroadcastChannel:
             self._ge_bad[sender, receiver] = bad
         return self.p.ge_loss_bad if bad else self.p.loss_probability
 
-    def _arrive(self, sender: int, receivers: list[int], score: int, sent_s: float, step: int, _ev) -> None:
+    def _arrive(self, sender: int, receivers: list[int], score: int, sent_s: float, step: int, ev) -> None:
+        if self.trace is not None:
+            del self._in_flight[ev]
         for r in receivers:
             uav = self.world.uavs[r]
             if uav.active:
@@ -196,6 +202,10 @@ class BroadcastChannel:
         in_flight = self.sent - self.delivered - self.lost
         self.lost += in_flight
         self.lost_receiver_gone += in_flight
+        for sent_s, sender, group, step in self._in_flight.values():
+            for r in group:
+                self._log(sent_s, sender, r, step, "in_flight_at_end", math.nan)
+        self._in_flight.clear()
 
     def _log(self, sent_s, sender, receiver, step, outcome, arrival_s) -> None:
         if self.trace is not None:
