@@ -1,4 +1,4 @@
-"""Command-line interface: ``uavbs-des run | validate``.
+"""Command-line interface: ``uavbs-des run | validate | sweep``.
 
 Every user error (a scenario that does not parse, an unknown key, a bad value, a malformed
 ``--set``) ends with one line on stderr that starts with ``error:``, exit status 2, and
@@ -14,6 +14,7 @@ from pathlib import Path
 
 from uavbs_des import __version__
 from uavbs_des.config import Scenario, ScenarioError, load_scenario
+from uavbs_des.progress import progress_bar
 
 EXIT_USAGE = 2
 
@@ -32,20 +33,6 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return load_scenario(args.scenario, overrides)
 
 
-def _progress(total_label: str, quiet: bool):
-    if quiet or not sys.stderr.isatty():
-        return None, None
-    from tqdm import tqdm
-
-    bar = tqdm(total=None, desc=total_label, unit="episode", file=sys.stderr)
-
-    def update(done: int, total: int) -> None:
-        bar.total = total
-        bar.update(done - bar.n)
-
-    return update, bar
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     from uavbs_des.results import write_run
     from uavbs_des.run import run
@@ -53,9 +40,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     seed = scenario["seed"]
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-seed{seed}"
-    update, bar = _progress(Path(args.scenario).stem, args.quiet)
+    total = scenario["learning.episodes"] + scenario["learning.eval_episodes"]
+    bar = progress_bar(total, Path(args.scenario).stem, "episode", args.quiet)
     try:
-        result = run(scenario, seed, progress=update)
+        result = run(scenario, seed, progress=None if bar is None else lambda done, _total: bar.update(done - bar.n))
     finally:
         if bar is not None:
             bar.close()
@@ -74,6 +62,21 @@ def cmd_validate(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     print(f"{args.scenario}: ok ({len(scenario.values)} keys, method {scenario['method']})")
     return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from uavbs_des import sweep
+
+    if args.workers is not None and args.workers < 0:
+        raise ScenarioError("--workers", None, f"must be an integer >= 0, got {args.workers}")
+    report = sweep.run_sweep(
+        args.sweep, args.out, workers=args.workers, scheduler=args.scheduler, progress=False if args.quiet else None
+    )
+    if not args.quiet:
+        print(report.line())
+    for point, seed, message in report.errors[:5]:
+        print(f"failed: point {point} seed {seed}: {message}", file=sys.stderr)
+    return 0 if report.complete else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,6 +104,14 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check a scenario file without running it")
     scenario_args(v)
     v.set_defaults(func=cmd_validate)
+
+    w = sub.add_parser("sweep", help="run every point and seed of a sweep file; resumes where it stopped")
+    w.add_argument("sweep", help="sweep TOML file")
+    w.add_argument("--out", required=True, help="output folder: runs/ (one file per run) and results.csv")
+    w.add_argument("--workers", type=int, help="local processes (default: every CPU; 0 or 1: in this process)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://HOST:8786")
+    w.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    w.set_defaults(func=cmd_sweep)
     return p
 
 
