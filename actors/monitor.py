@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from actors.timing import Late
+from actors.timing import LAST, Late
 from uavbs_des.channel import area_covered_km2, coverage_grid
 from uavbs_des.metrics import connected_fraction, jain_fairness
 
@@ -27,8 +27,10 @@ class Samples:
 class Monitor:
     """Samples the network every ``period_s`` while any UAV is flying.
 
-    Samples are taken in the late phase of their instant, so deaths and moves of that instant
-    are included. Fairness is Jain's index over all the run's UAVs (one that left serves 0).
+    Samples are taken in the last phase of their instant (:mod:`actors.timing`), so deaths,
+    moves and departures of that instant are included. Fairness is Jain's index over all the
+    run's UAVs that have entered the episode (one that left serves 0; the slot of a
+    ``uav_join`` event counts from its join on).
     """
 
     def __init__(self, world: World, period_s: float, area_cell_m: float) -> None:
@@ -43,14 +45,14 @@ class Monitor:
         serving = w.association()
         s.time_s.append(w.env.now)
         s.connected_fraction.append(connected_fraction(serving))
-        s.fairness.append(jain_fairness(w.scores()))
+        s.fairness.append(jain_fairness(w.scores()[w.entered]))  # slots of uav_join count once they join
         s.area_km2.append(area_covered_km2(self.grid, self.cell_km2, w.live_xyz(), w.radio))
         s.live_uavs.append(int(w.active_mask().sum()))
 
     def _run(self):
         env = self.world.env
         while True:
-            yield Late(env)
+            yield Late(env, LAST)
             if not self.world.any_active():
                 return
             self.sample()

@@ -43,6 +43,7 @@ except ImportError as e:  # pragma: no cover - exercised by a test that hides th
 from actors.world import World
 from uavbs_des.config import Scenario, load_scenario
 from uavbs_des.draw import frame_of, rgb_array
+from uavbs_des.events import uav_slots
 from uavbs_des.policy import ACTIONS, Observation
 
 #: Value of a missing entry in the observation vector (no neighbour, no score received).
@@ -143,15 +144,6 @@ def encode(obs: Observation) -> np.ndarray:
     return vec.astype(np.float32)
 
 
-def _uav_slots(scenario: Scenario) -> int:
-    """UAVs of an episode: ``uavs.count``, plus the slots of UAVs that join (``uav_join`` events)."""
-    try:
-        from uavbs_des.events import uav_slots
-    except ImportError:  # a tree without failure events: no UAV joins
-        return int(scenario["uavs.count"])
-    return int(uav_slots(scenario))
-
-
 def _scenario(scenario: str | Path | Scenario, overrides: Mapping[str, Any] | None) -> Scenario:
     s = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     return s.with_overrides(dict(overrides), "overrides") if overrides else s
@@ -190,7 +182,7 @@ class UAVBSParallelEnv(ParallelEnv):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.scenario = scenario
         self.render_mode = render_mode
-        self.n_uavs = _uav_slots(scenario)
+        self.n_uavs = uav_slots(scenario)  # uavs.count plus a slot per uav_join
         self.possible_agents = [f"uav_{j}" for j in range(self.n_uavs)]
         self.agents: list[str] = []
         self._index = {a: j for j, a in enumerate(self.possible_agents)}

@@ -1,0 +1,579 @@
+"""Scenario events: failures and disasters, their validation, and the registry of event types.
+
+A scenario declares events in ``[[events]]`` tables. Each has a ``type`` (a name in the
+registry), its timing and its parameters::
+
+    [[events]]
+    type = "uav_failure"
+    at_s = 30.0          # s since the episode's start
+    uav = 0
+
+Timing (every type):
+
+* ``at_s`` -- the instant (s since the episode's start) at which it fires once; or
+* ``rate_per_s`` -- a Poisson process: it fires at exponential inter-arrival times of mean
+  1 / rate (s), between ``from_s`` (default 0) and ``until_s`` (default inf);
+* ``episode`` -- only in this episode (an integer, 0-based) or these episodes (a list); every
+  episode when absent;
+* ``phase`` -- ``"all"`` (default), ``"learn"`` (learning episodes only) or ``"eval"``
+  (evaluation episodes only).
+
+An event type is a plain class, a subclass of :class:`Event` registered by name with
+:func:`register_event`. It declares its parameters in :attr:`Event.params` (checker, default,
+unit, meaning: the same checkers as the scenario keys) and does its work in
+:meth:`Event.fire`, through the public hooks of the world it is handed (the view
+``actors.events.EventWorld``: ``world.uavs[j].kill(cause)``, ``world.uavs[j].drain_battery(f)``,
+``world.impair(...)``, ``world.add_devices(...)``, ``world.join_uav(...)``, ...). This module
+is a model: it imports neither SimPy nor the actors; the SimPy side (a process per event that
+waits for its instants and calls :meth:`Event.fire`) is :mod:`actors.events`.
+
+The six built-in types are :class:`UAVFailure`, :class:`BatteryFault`,
+:class:`ChannelBlackout`, :class:`Jamming`, :class:`DeviceSurge` and :class:`UAVJoin`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from typing import Any, ClassVar
+
+import numpy as np
+
+from uavbs_des.config import SubkeyError, choice, integer, number, numbers, text
+
+#: Entry-point group through which installed packages can provide event types.
+ENTRY_POINT_GROUP = "uavbs_des.events"
+PHASES = ("all", "learn", "eval")
+SURGE_MOBILITY = ("static", "random_walk", "random_waypoint")
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "required"
+
+
+#: Default of a parameter that must be given.
+REQUIRED: Any = _Required()
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter of an event type.
+
+    Attributes:
+        check: Checker returning the normalised value or raising ``ValueError(allowed)`` (the
+            checkers of :mod:`uavbs_des.config`: ``integer(0)``, ``number(0, 1)``, ...).
+        default: Its value when absent; :data:`REQUIRED` if it must be given; None if it is
+            optional without a value (the event then decides, e.g. a random UAV).
+        unit: Unit, for the docs.
+        doc: Meaning, for the docs.
+    """
+
+    check: Callable[[Any], Any]
+    default: Any = REQUIRED
+    unit: str = ""
+    doc: str = ""
+
+
+def _episodes(v: Any) -> list[int]:
+    check = integer(0)
+    try:
+        return [check(v)] if not isinstance(v, list) else [check(x) for x in v]
+    except ValueError:
+        raise ValueError("an integer >= 0 or a list of them") from None
+
+
+#: Timing keys shared by every event type.
+TIMING: dict[str, Param] = {
+    "at_s": Param(number(0), None, "s", "Instant since the episode's start at which it fires once."),
+    "rate_per_s": Param(number(0, lo_open=True), None, "1/s", "Rate of a Poisson process of firings (not with at_s)."),
+    "from_s": Param(number(0), 0.0, "s", "With rate_per_s: first instant at which it may fire."),
+    "until_s": Param(number(0, lo_open=True), math.inf, "s", "With rate_per_s: it fires only before this instant."),
+    "episode": Param(_episodes, None, "", "Only in this episode (0-based) or list of episodes; every one if absent."),
+    "phase": Param(choice(*PHASES), "all", "", "Only in learning or evaluation episodes (all, learn, eval)."),
+}
+
+
+@dataclass(frozen=True)
+class Timing:
+    """When an event fires (see the module docstring)."""
+
+    at_s: float | None = None
+    rate_per_s: float | None = None
+    from_s: float = 0.0
+    until_s: float = math.inf
+    episode: tuple[int, ...] | None = None
+    phase: str = "all"
+
+    def applies(self, episode: int, phase: str) -> bool:
+        """Whether the event takes part in ``episode`` of ``phase`` (``learn`` or ``eval``)."""
+        return (self.episode is None or episode in self.episode) and self.phase in ("all", phase)
+
+
+LogFn = Callable[[str, str], None]
+
+
+class Event:
+    """Base class of event types.
+
+    Subclasses set :attr:`params` and implement :meth:`fire`; :func:`register_event` gives
+    them their name. An instance holds its validated parameters as attributes (``self.uav``),
+    its position in the scenario's list (:attr:`index`) and its :attr:`timing`.
+
+    Attributes:
+        name: The registered type name (set by :func:`register_event`).
+        params: The parameters of the type.
+        uav_slots: UAV slots the event needs in every episode (1 for ``uav_join``); the world
+            allocates them at construction, not flying until the event makes them join.
+        timed_only: True if the type cannot take ``rate_per_s``.
+        index: Position in the scenario's ``[[events]]`` list (0-based).
+        timing: When it fires.
+        slots: Indices of the UAV slots allocated to it (empty unless ``uav_slots``).
+    """
+
+    name: ClassVar[str] = ""
+    params: ClassVar[Mapping[str, Param]] = {}
+    uav_slots: ClassVar[int] = 0
+    timed_only: ClassVar[bool] = False
+
+    def __init__(self, index: int, timing: Timing, values: Mapping[str, Any]) -> None:
+        self.index = index
+        self.timing = timing
+        self.slots: range = range(0)
+        for key, value in values.items():
+            setattr(self, key, value)
+
+    def check_scenario(self, scenario: Mapping[str, Any], n_slots: int) -> None:
+        """Check the parameters against the rest of the scenario (dotted key -> value).
+
+        Args:
+            scenario: The scenario's values.
+            n_slots: UAV slots of the scenario (``uavs.count`` plus the joins).
+
+        Raises:
+            SubkeyError: With the parameter's name as ``subkey`` (e.g. ``".uav"``).
+        """
+
+    def fire(self, world: Any, log: LogFn) -> None:
+        """Do the event's work now.
+
+        Args:
+            world: The world as events see it (``actors.events.EventWorld``): ``now``,
+                ``uavs``, ``flying()``, ``impair()``, ``add_devices()``, ``join_uav()``,
+                ``rng`` (this firing's own stream), ``scenario``, ``world`` (the World).
+            log: ``log(target, effect)`` adds a row to ``events.csv``; call it once per
+                thing affected (a firing that logs nothing gets one row with empty fields).
+        """
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        """A short name of this event for logs and plots, e.g. ``uav_failure #0``."""
+        return f"{self.name} #{self.index}"
+
+
+#: Event types by name.
+REGISTRY: dict[str, type[Event]] = {}
+_plugins_loaded = False
+
+
+def register_event(name: str, replace: bool = False) -> Callable[[type[Event]], type[Event]]:
+    """Class decorator registering an event type under ``name``.
+
+    Args:
+        name: The ``type`` that scenario files use.
+        replace: Allow replacing another class registered under the same name.
+
+    Raises:
+        ValueError: ``name`` is taken by another class (and not ``replace``).
+        TypeError: The class is not a subclass of :class:`Event`.
+    """
+
+    def deco(cls: type[Event]) -> type[Event]:
+        if not (isinstance(cls, type) and issubclass(cls, Event)):
+            raise TypeError(f"event type {name!r} must be a subclass of uavbs_des.events.Event")
+        if not name.isidentifier():
+            raise ValueError(f"event type name {name!r} must be an identifier")
+        old = REGISTRY.get(name)
+        if old is not None and old is not cls and not replace:
+            raise ValueError(f"event type {name!r} is already registered ({old.__module__}.{old.__qualname__})")
+        bad = set(cls.params) & (set(TIMING) | {"type"})
+        if bad:
+            raise ValueError(f"event type {name!r}: parameters {sorted(bad)} clash with the timing keys")
+        cls.name = name
+        REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def unregister_event(name: str) -> None:
+    """Remove an event type (for tests and notebooks)."""
+    REGISTRY.pop(name, None)
+
+
+def _lookup(name: str) -> type[Event] | None:
+    global _plugins_loaded
+    if name not in REGISTRY and not _plugins_loaded:
+        _plugins_loaded = True
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name not in REGISTRY:
+                register_event(ep.name)(ep.load())
+    return REGISTRY.get(name)
+
+
+# --- validation ---------------------------------------------------------------------------
+
+
+def _check_param(where: str, key: str, spec: Param, value: Any) -> Any:
+    try:
+        return spec.check(value)
+    except ValueError as e:
+        raise SubkeyError(f"{where}.{key}", f"must be {e}, got {value!r}") from None
+
+
+def normalise_event(index: int, table: Any) -> dict[str, Any]:
+    """Validate one ``[[events]]`` table; returns it with defaults filled in.
+
+    Raises:
+        SubkeyError: With a subkey such as ``[1].uav``.
+    """
+    where = f"[{index}]"
+    if not isinstance(table, dict):
+        raise SubkeyError(where, f"must be a table with a type, got {table!r}")
+    if "type" not in table:
+        raise SubkeyError(f"{where}.type", f"missing; one of {', '.join(sorted(REGISTRY))}")
+    name = table["type"]
+    cls = _lookup(name) if isinstance(name, str) else None
+    if cls is None:
+        near = difflib.get_close_matches(str(name), REGISTRY, n=1)
+        hint = f" (did you mean {near[0]}?)" if near else ""
+        raise SubkeyError(f"{where}.type", f"unknown event type {name!r}{hint}; known: {', '.join(sorted(REGISTRY))}")
+    allowed = {**TIMING, **cls.params}
+    for key in table:
+        if key != "type" and key not in allowed:
+            near = difflib.get_close_matches(key, allowed, n=1)
+            hint = f" (did you mean {near[0]}?)" if near else ""
+            raise SubkeyError(f"{where}.{key}", f"unknown parameter of {name}{hint}")
+    out: dict[str, Any] = {"type": name}
+    for key, spec in allowed.items():
+        if key in table:
+            out[key] = _check_param(where, key, spec, table[key])
+        elif spec.default is REQUIRED:
+            raise SubkeyError(f"{where}.{key}", f"missing: {name} needs {key}")
+        elif spec.default is not None:
+            out[key] = spec.default
+    timed, rated = "at_s" in out, "rate_per_s" in out
+    if timed == rated:
+        raise SubkeyError(f"{where}.at_s", "give exactly one of at_s (an instant) and rate_per_s (a rate)")
+    if rated and cls.timed_only:
+        raise SubkeyError(f"{where}.rate_per_s", f"{name} fires at an instant only: use at_s")
+    if timed and ("from_s" in table or "until_s" in table):
+        raise SubkeyError(f"{where}.from_s" if "from_s" in table else f"{where}.until_s", "needs rate_per_s")
+    if rated and out["from_s"] >= out["until_s"]:
+        raise SubkeyError(f"{where}.from_s", "must be below until_s")
+    if timed:  # the window of a rate means nothing here
+        del out["from_s"], out["until_s"]
+    return out
+
+
+def check_events(value: Any) -> list[dict[str, Any]]:
+    """Checker of the ``events`` scenario key: a list of event tables, normalised."""
+    if not isinstance(value, list):
+        raise ValueError("a list of [[events]] tables")
+    return [normalise_event(k, t) for k, t in enumerate(value)]
+
+
+def _values(scenario: Any) -> Mapping[str, Any]:
+    """Dotted key -> value of a :class:`uavbs_des.config.Scenario` or of a plain mapping."""
+    return scenario if isinstance(scenario, Mapping) else scenario.values
+
+
+def build_events(scenario: Any) -> list[Event]:
+    """The event objects of a scenario, with their UAV slots assigned.
+
+    Args:
+        scenario: A :class:`uavbs_des.config.Scenario`, or its values (dotted key -> value).
+
+    Slots ``uavs.count``, ``uavs.count + 1``, ... go to the events that need them, in order.
+    """
+    scenario = _values(scenario)
+    out: list[Event] = []
+    first = scenario["uavs.count"]
+    for k, table in enumerate(scenario.get("events", [])):
+        cls = _lookup(table["type"])
+        if cls is None:  # a type that was unregistered after the scenario was validated
+            raise SubkeyError(f"[{k}].type", f"unknown event type {table['type']!r}")
+        timing = Timing(**{key: table[key] for key in TIMING if key in table})
+        if timing.episode is not None:
+            timing = Timing(**{**timing.__dict__, "episode": tuple(timing.episode)})
+        values = {key: table.get(key) for key in cls.params}
+        ev = cls(k, timing, values)
+        ev.slots = range(first, first + cls.uav_slots)
+        first += cls.uav_slots
+        out.append(ev)
+    return out
+
+
+def uav_slots(scenario: Any) -> int:
+    """UAV slots of a scenario (or of its values): ``uavs.count`` plus one per ``uav_join``.
+
+    Every per-UAV array of an episode (positions, policies, channel counters, result rows) has
+    this size; the slots of the joins are not flying until their event makes them join.
+    """
+    scenario = _values(scenario)
+    extra = 0
+    for table in scenario.get("events", []):
+        cls = _lookup(table["type"])
+        extra += cls.uav_slots if cls is not None else 0
+    return scenario["uavs.count"] + extra
+
+
+def cross_check(scenario: Mapping[str, Any]) -> None:
+    """Check every event against the rest of the scenario.
+
+    Raises:
+        SubkeyError: With a subkey such as ``[0].uav``.
+    """
+    n = uav_slots(scenario)
+    for ev in build_events(scenario):
+        try:
+            ev.check_scenario(scenario, n)
+        except SubkeyError as e:
+            raise SubkeyError(f"[{ev.index}]{e.subkey}", e.message) from None
+
+
+def events_markdown() -> str:
+    """The reference table of the timing keys and of every registered type's parameters."""
+    lines = ["| type | parameter | default | unit | meaning |", "|---|---|---|---|---|"]
+
+    def row(kind: str, key: str, p: Param) -> str:
+        d = p.default
+        if d is REQUIRED or d is None:
+            default = "required" if d is REQUIRED else ""
+        else:
+            default = f"{d:g}" if isinstance(d, float) else repr(d).replace("'", '"')
+        return f"| {kind} | `{key}` | {default} | {p.unit} | {p.doc} |"
+
+    lines += [row("(every type)", k, p) for k, p in TIMING.items()]
+    for name in BUILT_INS:
+        cls = REGISTRY[name]
+        lines += [row(f"`{name}`", k, p) for k, p in cls.params.items()]
+    return "\n".join(lines) + "\n"
+
+
+# --- helpers of the built-in types -----------------------------------------------------------
+
+
+def _xy(v: Any) -> list[float]:
+    return numbers(2)(v)
+
+
+def _xyz(v: Any) -> list[float]:
+    return numbers(3)(v)
+
+
+def _fmt_xy(xy: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{c:g}" for c in xy) + ")"
+
+
+def _region(center: Sequence[float] | None, radius: float) -> str:
+    return "everywhere" if center is None else f"within {radius:g} m of {_fmt_xy(center)}"
+
+
+def _until(end_s: float) -> str:
+    return "for the rest of the episode" if end_s == math.inf else f"until {end_s:g} s"
+
+
+def _check_uav(ev: Event, n_slots: int) -> None:
+    uav = getattr(ev, "uav", None)
+    if uav is not None and uav >= n_slots:
+        raise SubkeyError(".uav", f"no UAV {uav}: the scenario has UAVs 0..{n_slots - 1}")
+
+
+def _check_point(scenario: Mapping[str, Any], key: str, xy: Sequence[float] | None) -> None:
+    if xy is None:
+        return
+    w, h = scenario["area.width_m"], scenario["area.height_m"]
+    if not (0.0 <= xy[0] <= w and 0.0 <= xy[1] <= h):
+        raise SubkeyError(f".{key}", f"{_fmt_xy(xy)} lies outside the {w:g} x {h:g} m area")
+
+
+def _targets(ev: Event, world: Any) -> list[int]:
+    """The UAV given by ``ev.uav``, or one flying UAV drawn at random; [] if none is flying."""
+    if ev.uav is not None:
+        return [ev.uav]
+    flying = world.flying()
+    return [int(world.rng.choice(flying))] if flying else []
+
+
+_UAV_PARAM = Param(
+    integer(0), None, "", "Index of the UAV; absent: a UAV drawn at random among those flying when it fires."
+)
+
+
+# --- the six built-in types ----------------------------------------------------------------
+
+
+@register_event("uav_failure")
+class UAVFailure(Event):
+    """A UAV dies at once (it stops serving and transmitting; its devices re-associate)."""
+
+    params = {"uav": _UAV_PARAM}
+
+    def check_scenario(self, scenario, n_slots):
+        _check_uav(self, n_slots)
+
+    def fire(self, world, log):
+        for j in _targets(self, world) or [None]:
+            if j is None:
+                log("", "no UAV flying")
+            else:
+                log(f"uav {j}", "killed" if world.uavs[j].kill(self.name) else "not flying")
+
+
+@register_event("battery_fault")
+class BatteryFault(Event):
+    """The remaining charge of a UAV drops by a fraction (it may then die sooner)."""
+
+    params = {
+        "uav": _UAV_PARAM,
+        "fraction": Param(number(0, 1), REQUIRED, "", "Fraction of the remaining charge lost."),
+    }
+
+    def check_scenario(self, scenario, n_slots):
+        _check_uav(self, n_slots)
+
+    def fire(self, world, log):
+        for j in _targets(self, world) or [None]:
+            if j is None:
+                log("", "no UAV flying")
+                continue
+            uav = world.uavs[j]
+            if not uav.active:
+                log(f"uav {j}", "not flying")
+                continue
+            lost = uav.drain_battery(self.fraction)
+            log(f"uav {j}", f"lost {lost:.1f} J ({self.fraction:.0%} of the charge)")
+
+
+class _Impairing(Event):
+    """Shared checks of the two channel impairments."""
+
+    def check_scenario(self, scenario, n_slots):
+        _check_point(scenario, "center_m", self.center_m)
+        if self.center_m is not None and self.radius_m is None:
+            raise SubkeyError(".radius_m", "needed with center_m")
+        if self.center_m is None and self.radius_m is not None:
+            raise SubkeyError(".center_m", "needed with radius_m")
+
+
+@register_event("channel_blackout")
+class ChannelBlackout(_Impairing):
+    """Every broadcast copy sent or received inside the region is lost, for a window."""
+
+    params = {
+        "duration_s": Param(number(0, lo_open=True), REQUIRED, "s", "Length of the blackout."),
+        "center_m": Param(_xy, None, "m", "[x, y] of a circular region; absent: everywhere."),
+        "radius_m": Param(number(0, lo_open=True), None, "m", "Radius of the region (with center_m)."),
+    }
+
+    def fire(self, world, log):
+        world.impair(self.duration_s, 1.0, 0.0, self.center_m, self.radius_m)
+        log(_region(self.center_m, self.radius_m), f"every copy lost {_until(world.now + self.duration_s)}")
+
+
+@register_event("jamming")
+class Jamming(_Impairing):
+    """Extra loss and delay of the broadcast copies sent or received inside a region."""
+
+    params = {
+        "center_m": Param(_xy, REQUIRED, "m", "[x, y] of the jammed circle."),
+        "radius_m": Param(number(0, lo_open=True), REQUIRED, "m", "Radius of the jammed circle."),
+        "extra_loss": Param(number(0, 1), REQUIRED, "", "Added loss probability, 1 - (1 - p)(1 - extra)."),
+        "extra_delay_s": Param(number(0), 0.0, "s", "Added delay of every copy that gets through."),
+        "duration_s": Param(number(0, lo_open=True), math.inf, "s", "How long it lasts."),
+    }
+
+    def fire(self, world, log):
+        world.impair(self.duration_s, self.extra_loss, self.extra_delay_s, self.center_m, self.radius_m)
+        log(
+            _region(self.center_m, self.radius_m),
+            f"loss +{self.extra_loss:g}, delay +{self.extra_delay_s:g} s {_until(world.now + self.duration_s)}",
+        )
+
+
+@register_event("device_surge")
+class DeviceSurge(Event):
+    """``count`` devices appear, uniform in a disc (clipped to the area), static or mobile.
+
+    Mobile ones move with the scenario's ``devices.*`` speeds, leg and pause parameters.
+    """
+
+    params = {
+        "count": Param(integer(1), REQUIRED, "", "Devices that appear."),
+        "center_m": Param(_xy, REQUIRED, "m", "[x, y] of the crowd's centre."),
+        "radius_m": Param(number(0), REQUIRED, "m", "Radius of the disc they appear in."),
+        "mobility": Param(choice(*SURGE_MOBILITY), "static", "", "static, random_walk or random_waypoint."),
+    }
+
+    def check_scenario(self, scenario, n_slots):
+        _check_point(scenario, "center_m", self.center_m)
+
+    def fire(self, world, log):
+        rng = world.rng
+        r = self.radius_m * np.sqrt(rng.random(self.count))
+        theta = 2.0 * np.pi * rng.random(self.count)
+        xy = np.asarray(self.center_m) + np.column_stack([r * np.cos(theta), r * np.sin(theta)])
+        xy = np.clip(xy, 0.0, [world.width_m, world.height_m])
+        added = world.add_devices(xy, None if self.mobility == "static" else self.mobility)
+        log(
+            f"devices {added.start}..{added.stop - 1}",
+            f"{self.count} {self.mobility} devices within {self.radius_m:g} m of {_fmt_xy(self.center_m)}",
+        )
+
+
+@register_event("uav_join")
+class UAVJoin(Event):
+    """A new UAV enters at a point, with a fresh policy or one from a saved policy file.
+
+    Its slot (index ``uavs.count + k`` for the k-th join) exists in every episode; before it
+    joins (and in episodes where it does not) it is not flying and counts nowhere. Its policy
+    lives across the episodes like every other; with ``policy`` it starts from agent
+    ``policy_agent`` of that file (``uavbs-des run --save-policy``), whose state space must be
+    this scenario's.
+    """
+
+    params = {
+        "position_m": Param(_xyz, REQUIRED, "m", "[x, y, h] where it enters."),
+        "battery_j": Param(number(0, lo_open=True), None, "J", "Its battery; absent: uavs.battery_j."),
+        "policy": Param(text, None, "", "Saved policy file to start from (relative to the scenario file)."),
+        "policy_agent": Param(integer(0), 0, "", "Which agent of that file."),
+    }
+    uav_slots = 1
+    timed_only = True
+
+    def check_scenario(self, scenario, n_slots):
+        x, y, h = self.position_m
+        lo, hi = scenario["uavs.altitude_min_m"], scenario["uavs.altitude_max_m"]
+        _check_point(scenario, "position_m", (x, y))
+        if not lo <= h <= hi:
+            raise SubkeyError(".position_m", f"altitude {h:g} m lies outside the band {lo:g}-{hi:g} m")
+
+    @property
+    def slot(self) -> int:
+        """The index of the UAV that joins."""
+        return self.slots[0]
+
+    def fire(self, world, log):
+        battery = world.scenario["uavs.battery_j"] if self.battery_j is None else self.battery_j
+        if not world.join_uav(self.slot, self.position_m, battery):
+            log(f"uav {self.slot}", "already joined")
+            return
+        start = f"policy of agent {self.policy_agent} of {self.policy}" if self.policy else "its own policy"
+        log(f"uav {self.slot}", f"joined at {_fmt_xy(self.position_m)} m with {start}")
+
+
+BUILT_INS = ("uav_failure", "battery_fault", "channel_blackout", "jamming", "device_surge", "uav_join")
