@@ -86,8 +86,9 @@ def associate(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) ->
     best, best_g = _best_sinr(ground_xy, uav_xyz, radio)
     serving = np.where(best_g >= radio.threshold, best, UNSERVED)
     counts = np.bincount(serving[serving >= 0], minlength=n)
-    if counts.max(initial=0) > radio.max_devices:
-        serving = _apply_cap(serving, best_g, n, radio.max_devices)
+    over = np.flatnonzero(counts > radio.max_devices)
+    if len(over):
+        serving = _apply_cap(serving, best_g, over, radio.max_devices)
     return serving
 
 
@@ -103,16 +104,14 @@ def _best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -
     return best, strongest / (rx.sum(axis=1) - strongest + radio.noise_w)
 
 
-def _apply_cap(serving: np.ndarray, best_g: np.ndarray, n: int, cap: int) -> np.ndarray:
-    """Keep, for each UAV, the ``cap`` devices of strongest SINR; the others go unserved."""
+def _apply_cap(serving: np.ndarray, best_g: np.ndarray, over: np.ndarray, cap: int) -> np.ndarray:
+    """Keep, for each UAV in ``over``, the ``cap`` devices of strongest SINR; the rest go unserved."""
     serving = serving.copy()
-    # Sort by UAV, then by decreasing SINR (stable, so equal SINRs keep device order).
-    order = np.lexsort((-best_g, serving))
-    s_sorted = serving[order]
-    first = np.searchsorted(s_sorted, np.arange(n))
-    rank = np.arange(len(order)) - first[np.clip(s_sorted, 0, None)]
-    drop = order[(s_sorted >= 0) & (rank >= cap)]
-    serving[drop] = UNSERVED
+    for j in over.tolist():
+        mine = np.flatnonzero(serving == j)
+        # Decreasing SINR; stable, so equal SINRs keep device order.
+        order = np.argsort(-best_g[mine], kind="stable")
+        serving[mine[order[cap:]]] = UNSERVED
     return serving
 
 

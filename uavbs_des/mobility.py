@@ -54,7 +54,7 @@ def reflect(pos: np.ndarray, vel: np.ndarray, width_m: float, height_m: float) -
 
 def random_walk_velocity(rng: np.random.Generator, speed_min_mps: float, speed_max_mps: float) -> tuple[float, float]:
     """Velocity (vx, vy) in m/s of a new RW leg: uniform speed, uniform direction."""
-    u_speed, u_theta = rng.random(2)
+    u_speed, u_theta = rng.random(2).tolist()  # Python floats: faster scalar maths below
     speed = speed_min_mps + (speed_max_mps - speed_min_mps) * u_speed
     theta = 2.0 * math.pi * u_theta
     return (speed * math.cos(theta), speed * math.sin(theta))
