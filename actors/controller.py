@@ -1,0 +1,723 @@
+"""The central controller of the baselines (CQL, IS, ES) and the UAV policies it commands.
+
+A baseline's UAVs fly in the same world as DQLSI's -- same channel, batteries, energy model and
+monitor -- but a central controller actor decides where they go. Everything it knows comes in
+messages over a control link (:class:`ControlLink`), each with a size in bits, a delay and a
+loss probability (``baselines.*`` keys):
+
+* **scans** -- every ``baselines.scan_period_s`` the controller gets the positions of every
+  device as of the scan instant (``scan_bits_per_device`` bits per device); IS and CQL use them;
+* **reports** -- at each decision every UAV reports its position, its connection score C_j and
+  the command it is carrying out (``report_bits``);
+* **commands** -- a target position (ES, IS) or a cluster (CQL: centroid and member devices,
+  ``command_bits`` plus ceil(log2 M) bits per member) for one UAV. A lost command is sent again
+  when a report shows the UAV still on an older one.
+
+A commanded UAV moves toward its target one of the seven actions per decision (so every
+baseline flies real steps and pays real energy); before its first command it defers its
+decision with a SimPy event and hovers until a command arrives (or one decision period passes).
+
+The methods (pure parts in :mod:`uavbs_des.baselines`):
+
+* **ES** sweeps, across the *learning* episodes of a run (one battery each), every combination of
+  distinct candidate positions of a coarse grid: the UAVs fly to a combination, report their
+  scores, and the controller records the sum, then sends them to the nearest combination not yet
+  measured. A sweep longer than a battery goes on in the next episode from the launch line. The
+  *evaluation* episodes (and learning episodes after the sweep) fly to the best combination
+  measured and hold it. The energy of the whole sweep is kept as its search energy.
+* **IS** runs in every episode from take-off: at each scan, once every UAV has reached its
+  target, the controller computes the devices served at the current placement; if that improved
+  it does one association + location update and commands the new positions, otherwise it stops
+  and sends the UAVs back to the best placement found.
+* **CQL**: at each scan the controller clusters the devices (k-means, one cluster per live UAV)
+  and gives every UAV its cluster; each UAV's own Q-learner (state: its 3-D position) is rewarded
+  +1 / 0 / -1 as the number of its cluster's devices it serves rises, stays or falls. Between
+  scans the clusters go stale when devices move.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import simpy
+
+from actors.timing import Late
+from uavbs_des import baselines as B
+from uavbs_des.channel import RadioParams
+from uavbs_des.config import Scenario, ScenarioError
+from uavbs_des.policy import STATIONARY, Observation
+from uavbs_des.qlearning import StateSpace
+from uavbs_des.streams import stream
+
+if TYPE_CHECKING:
+    from actors.uav import AgentRecord
+    from actors.world import World
+
+
+# --- the control link ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """The controller's link and cadence (see the ``baselines.*`` scenario keys).
+
+    Attributes:
+        scan_period_s: Time between two scans of the device positions (s).
+        scan_bits_per_device: Bits per device in a scan.
+        command_bits: Bits of one command (plus ceil(log2 M) per member device for CQL).
+        report_bits: Bits of one UAV report.
+        delay_s: One-way delay of every message (s).
+        loss_probability: Probability that one message is lost (iid).
+    """
+
+    scan_period_s: float
+    scan_bits_per_device: int
+    command_bits: int
+    report_bits: int
+    delay_s: float
+    loss_probability: float
+
+
+def control_params(s: Scenario) -> ControlParams:
+    """The control link of a scenario."""
+    return ControlParams(
+        scan_period_s=s["baselines.scan_period_s"],
+        scan_bits_per_device=s["baselines.scan_bits_per_device"],
+        command_bits=s["baselines.command_bits"],
+        report_bits=s["baselines.report_bits"],
+        delay_s=s["baselines.link_delay_s"],
+        loss_probability=s["baselines.link_loss_probability"],
+    )
+
+
+class ControlLink:
+    """Messages between the controller, the UAVs and the device scans: bits, delay, loss.
+
+    Attributes:
+        sent, lost, bits: Per kind (``scan``, ``command``, ``report``): messages and bits.
+    """
+
+    KINDS = ("scan", "command", "report")
+
+    def __init__(self, env: simpy.Environment, params: ControlParams, rng: np.random.Generator) -> None:
+        self.env, self.p, self.rng = env, params, rng
+        self.sent = dict.fromkeys(self.KINDS, 0)
+        self.lost = dict.fromkeys(self.KINDS, 0)
+        self.bits = dict.fromkeys(self.KINDS, 0)
+
+    def send(self, kind: str, bits: int, deliver: Callable[..., None], *args: Any) -> bool:
+        """Send one message; ``deliver(*args)`` runs when it arrives. Returns False if lost."""
+        self.sent[kind] += 1
+        self.bits[kind] += int(bits)
+        if self.rng.random() < self.p.loss_probability:  # one draw per message, whatever happens
+            self.lost[kind] += 1
+            return False
+        ev = simpy.Timeout(self.env, self.p.delay_s)
+        ev.callbacks.append(lambda _ev: deliver(*args))
+        return True
+
+    def stats(self) -> dict[str, int]:
+        """Counters as flat columns (``scan_sent``, ..., ``control_bits``)."""
+        out: dict[str, int] = {}
+        for k in self.KINDS:
+            out |= {f"{k}_sent": self.sent[k], f"{k}_lost": self.lost[k], f"{k}_bits": self.bits[k]}
+        out["control_bits"] = sum(self.bits.values())
+        return out
+
+
+@dataclass(frozen=True)
+class Report:
+    """What one UAV told the controller at one decision."""
+
+    time_s: float
+    position_m: np.ndarray
+    score: int
+    command: int
+    arrived: bool
+
+
+# --- the team: what a run's baseline policies share ---------------------------------------
+
+
+@dataclass
+class ESState:
+    """ES's sweep, kept across the episodes of a run.
+
+    Attributes:
+        candidates_m: (M, 3) candidate positions (m).
+        combos: (C, n) candidate indices of every combination.
+        measured: (C,) which combinations have been measured.
+        values: (C,) devices served at each measured combination (-1 if not measured).
+        measured_at: (episode, time_s) of each measurement, in order.
+        complete: Whether every combination has been measured.
+        sweep_records: Agent records of the episodes the sweep ran in, counted in full.
+        partial_j: Energy (J) of the episode in which the sweep ended, up to its end.
+        end: (episode, time_s) when the sweep ended.
+    """
+
+    candidates_m: np.ndarray
+    combos: np.ndarray
+    measured: np.ndarray
+    values: np.ndarray
+    measured_at: list[tuple[int, float]] = field(default_factory=list)
+    complete: bool = False
+    sweep_records: list[list[AgentRecord]] = field(default_factory=list)
+    partial_j: float = 0.0
+    end: tuple[int, float] | None = None
+
+    @property
+    def best(self) -> int | None:
+        """Index of the best combination measured (the first of equal values), None if none."""
+        return int(np.argmax(self.values)) if self.measured.any() else None
+
+    def search_energy_j(self) -> float:
+        """Propulsion energy (J, all UAVs) of the sweep so far."""
+        return sum(r.energy_j for recs in self.sweep_records for r in recs) + self.partial_j
+
+
+class Team:
+    """The UAV policies of one baseline in one run, and what they share across its episodes.
+
+    Args:
+        scenario: The validated scenario.
+        seed: The run seed.
+        n_slots: Number of UAV slots (one policy each).
+    """
+
+    def __init__(self, scenario: Scenario, seed: int, n_slots: int) -> None:
+        s = scenario
+        self.scenario, self.seed, self.method = s, seed, s["method"]
+        self.n_slots = n_slots
+        self.params = control_params(s)
+        #: The UAVs' moves: horizontal and vertical step (m), corners of the flight box (m).
+        self.steps_m = (s["uavs.step_m"], s["uavs.vertical_step_m"])
+        self.lower_m = np.array([0.0, 0.0, s["uavs.altitude_min_m"]])
+        self.upper_m = np.array([s["area.width_m"], s["area.height_m"], s["uavs.altitude_max_m"]])
+        self.policies: list[CommandedPolicy] = []
+        self.world: World | None = None
+        self.controller: Controller | None = None
+        self.episode = -1
+        self.learning = True
+        self.controllers: list[Controller] = []
+        self.es: ESState | None = None
+        if self.method == "es":
+            cand = B.es_candidates(
+                s["area.width_m"], s["area.height_m"], s["baselines.es_grid"], s["uavs.altitude_min_m"]
+            )
+            combos = B.es_combinations(len(cand), s["uavs.count"])
+            self.es = ESState(cand, combos, np.zeros(len(combos), bool), np.full(len(combos), -1, np.int64))
+
+    def begin_episode(self, episode: int, learning: bool) -> None:
+        self.episode, self.learning = episode, learning
+
+    def toward(self, position_m: np.ndarray, target_m: np.ndarray) -> int:
+        """The action that brings a UAV at ``position_m`` closest to ``target_m`` (m)."""
+        return B.step_toward(position_m, target_m, *self.steps_m, self.lower_m, self.upper_m)
+
+    def join(self, world: World) -> Controller:
+        """Start this episode's controller in ``world`` (once, whichever policy asks first)."""
+        if self.world is not world:
+            self.world = world
+            self.controller = _CONTROLLERS[self.method](world, self)
+            self.controllers.append(self.controller)
+        assert self.controller is not None
+        return self.controller
+
+    def stats(self) -> dict[str, Any]:
+        """Per-episode controller statistics and the method's search summary."""
+        out: dict[str, Any] = {"method": self.method, "episodes": [c.episode_stats() for c in self.controllers]}
+        if self.es is not None:
+            es = self.es
+            out |= {
+                "es_candidates": len(es.candidates_m),
+                "es_combinations": len(es.combos),
+                "es_measured": int(es.measured.sum()),
+                "es_complete": es.complete,
+                "es_best_value": int(es.values.max()) if es.measured.any() else -1,
+                "es_best_positions_m": [] if es.best is None else es.candidates_m[es.combos[es.best]].tolist(),
+                "es_search_energy_kj": es.search_energy_j() / 1000.0,
+                "es_search_episodes": len(es.sweep_records) + (1 if es.end is not None else 0),
+                "es_end": es.end,
+            }
+        return out
+
+
+# --- the commanded policies ---------------------------------------------------------------
+
+
+class CommandedPolicy:
+    """A UAV of ES or IS: it flies toward the target of its latest command.
+
+    It reports at every decision; with no command yet it defers its decision (a SimPy event
+    that fires on the first command, or after one decision period with ``stationary``).
+
+    Args:
+        team: The run's team.
+        index: The UAV's index.
+    """
+
+    def __init__(self, team: Team, index: int) -> None:
+        self.team, self.index = team, index
+        self.period_s = team.scenario["uavs.decision_period_s"]
+        self._reset()
+
+    def _reset(self) -> None:
+        self.command = -1
+        self.target: np.ndarray | None = None
+        self.payload: Any = None
+        self.last_obs: Observation | None = None
+        self._waiting: simpy.Event | None = None
+
+    # Policy protocol
+    def begin_episode(self, episode: int, learning: bool) -> None:
+        self._reset()
+        self.team.begin_episode(episode, learning)
+
+    def join_world(self, world: World) -> Controller:
+        """Called by the world at its start: the team's controller joins the episode."""
+        return self.team.join(world)
+
+    def act(self, obs: Observation) -> int | simpy.Event:
+        self.last_obs = obs
+        action = self._choose(obs)
+        self._report(obs, action)
+        return self._wait() if action is None else action
+
+    def learn(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
+        pass
+
+    # commands
+    def _choose(self, obs: Observation) -> int | None:
+        """The action now, or None to wait for a command."""
+        if self.target is None:
+            return None
+        return self._toward(obs.position_m)
+
+    def _toward(self, position_m: np.ndarray) -> int:
+        assert self.target is not None
+        return self.team.toward(position_m, self.target)
+
+    def on_command(self, command: int, target_m: np.ndarray, payload: Any = None) -> None:
+        """A command has arrived (called by the control link)."""
+        if command <= self.command:  # an old copy overtaken by a newer one
+            return
+        self.command, self.target, self.payload = command, np.asarray(target_m, float), payload
+        if self._waiting is not None and self.last_obs is not None:
+            self._fire(self._waiting, self._choose(self.last_obs))
+
+    def _report(self, obs: Observation, action: int | None) -> None:
+        ctrl = self.team.controller
+        arrived = self.target is not None and action == STATIONARY
+        rep = Report(obs.time_s, obs.position_m.copy(), int(obs.score), self.command, arrived)
+        ctrl.link.send("report", ctrl.p.report_bits, ctrl.on_report, self.index, rep)
+
+    def _wait(self) -> simpy.Event:
+        env = self.team.world.env
+        ev = self._waiting = env.event()
+        env.timeout(self.period_s).callbacks.append(lambda _t: self._fire(ev, STATIONARY))
+        return ev
+
+    def _fire(self, ev: simpy.Event, action: int | None) -> None:
+        if ev is self._waiting and not ev.triggered:
+            self._waiting = None
+            ev.succeed(STATIONARY if action is None else int(action))
+
+
+class CQLPolicy(CommandedPolicy):
+    """A UAV of CQL: its own Q-learner on its 3-D position, rewarded by its cluster's service.
+
+    The command carries the cluster (centroid as target, member device indices as payload);
+    the reward of a step is +1 / 0 / -1 as the number of members it serves (the devices it
+    knows are attached to it) rose, stayed or fell.
+
+    Args:
+        team: The run's team.
+        index: The UAV's index.
+        learner: Its Q-learner (kept across the episodes).
+    """
+
+    def __init__(self, team: Team, index: int, learner: B.CQLLearner) -> None:
+        self.learner = learner
+        super().__init__(team, index)
+        self.cluster_rewards = 0.0
+
+    def _reset(self) -> None:
+        super()._reset()
+        self._served_before = 0
+        self._members_acted: np.ndarray | None = None
+
+    def begin_episode(self, episode: int, learning: bool) -> None:
+        super().begin_episode(episode, learning)
+        self.learner.begin_episode(episode, learning)
+
+    def _served(self, members: np.ndarray) -> int:
+        serving = self.team.world.association()
+        members = members[members < len(serving)]
+        return int(np.count_nonzero(serving[members] == self.index))
+
+    def _choose(self, obs: Observation) -> int | None:
+        if self.payload is None:
+            return None
+        self._members_acted = self.payload
+        self._served_before = self._served(self.payload)
+        return self.learner.choose(obs)
+
+    def _report(self, obs: Observation, action: int | None) -> None:
+        ctrl = self.team.controller
+        rep = Report(obs.time_s, obs.position_m.copy(), int(obs.score), self.command, False)
+        ctrl.link.send("report", ctrl.p.report_bits, ctrl.on_report, self.index, rep)
+
+    def learn(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
+        if self._members_acted is None:  # a step before the first cluster: nothing to learn
+            return
+        r = B.cluster_reward(self._served(self._members_acted), self._served_before)
+        self.cluster_rewards += r
+        self.learner.update(obs, action, r, next_obs)
+
+
+# --- the controllers ----------------------------------------------------------------------
+
+
+class Controller:
+    """The central controller of one episode: a SimPy process with a control link.
+
+    Subclasses decide: :meth:`on_scan` (a scan arrived) and :meth:`on_reports` (a report
+    arrived; ``self.latest`` holds the newest report of each UAV).
+    """
+
+    scans = True
+
+    def __init__(self, world: World, team: Team) -> None:
+        self.world, self.team, self.env = world, team, world.env
+        self.p = team.params
+        self.episode, self.learning = team.episode, team.learning
+        self.link = ControlLink(self.env, self.p, stream(team.seed, "controller", "link", world.episode))
+        n = world.n_uavs
+        self.latest: dict[int, Report] = {}
+        self.command = np.full(n, -1, dtype=np.int64)
+        self._payload: dict[int, tuple[np.ndarray, Any, int]] = {}
+        self._last_sent = np.full(n, -math.inf)
+        self.radio: RadioParams = world.radio
+        self.process = self.env.process(self._run()) if self.scans else None
+
+    # the process: periodic scans
+    def _run(self):
+        env = self.env
+        while True:
+            yield Late(env)  # after the UAVs' moves and reports of this instant
+            if not self.world.any_active():
+                return
+            xy = self.world.devices.positions().copy()
+            self.link.send("scan", len(xy) * self.p.scan_bits_per_device, self.on_scan, xy, env.now)
+            yield env.timeout(self.p.scan_period_s)
+
+    # messages
+    def send(self, j: int, target_m: np.ndarray, payload: Any = None, extra_bits: int = 0) -> None:
+        """Command UAV ``j`` to ``target_m`` (with a payload for CQL)."""
+        self.command[j] += 1
+        self._payload[j] = (np.asarray(target_m, float), payload, extra_bits)
+        self._transmit(j)
+
+    def _transmit(self, j: int) -> None:
+        target, payload, extra = self._payload[j]
+        self._last_sent[j] = self.env.now
+        pol = self.team.policies[j]
+        self.link.send("command", self.p.command_bits + extra, pol.on_command, int(self.command[j]), target, payload)
+
+    def on_report(self, j: int, rep: Report) -> None:
+        self.latest[j] = rep
+        if (
+            rep.command < self.command[j]
+            and self.env.now - self._last_sent[j] > 2 * self.p.delay_s + self.world.decision_period_s
+        ):
+            self._transmit(j)  # the command was lost: send it again
+        self.on_reports(j, rep)
+
+    def on_scan(self, xy: np.ndarray, time_s: float) -> None:
+        pass
+
+    def on_reports(self, j: int, rep: Report) -> None:
+        pass
+
+    # helpers
+    def live(self) -> np.ndarray:
+        """Indices of the UAVs flying now (the link layer knows who is up)."""
+        return np.flatnonzero(self.world.active)
+
+    def reported(self, live: np.ndarray) -> bool:
+        return all(int(j) in self.latest for j in live)
+
+    def positions(self, live: np.ndarray) -> np.ndarray:
+        return np.array([self.latest[int(j)].position_m for j in live]).reshape(len(live), 3)
+
+    def energy_now_j(self) -> float:
+        return float(sum(u.record.energy_j for u in self.world.uavs if hasattr(u, "record")))
+
+    def episode_stats(self) -> dict[str, Any]:
+        return {"episode": self.world.episode, **self.link.stats()}
+
+
+class ESController(Controller):
+    """Exhaustive search: sweep the combinations in learning episodes, hold the best otherwise."""
+
+    scans = False
+
+    def __init__(self, world: World, team: Team) -> None:
+        super().__init__(world, team)
+        self.es: ESState = team.es
+        self.mode = "start"
+        self.current: int | None = None
+        self.arrival: dict[int, float] = {}
+        self.parts: dict[int, int] = {}
+        self.sweeping = False
+
+    def on_reports(self, j: int, rep: Report) -> None:
+        live = self.live()
+        n = self.team.scenario["uavs.count"]
+        if self.mode == "start":
+            if not self.reported(live):
+                return
+            if self.learning and not self.es.complete and len(live) == n:
+                self.mode, self.sweeping = "sweep", True
+                self.es.sweep_records.append([u.record for u in self.world.uavs])
+                self._next(live)
+            else:
+                self._hold_best(live)
+            return
+        if self.mode != "sweep":
+            return
+        if len(live) < n:  # a UAV is gone: no combination can be completed in this episode
+            self.mode = "stopped"
+            return
+        if rep.arrived and rep.command == self.command[j]:
+            self.arrival.setdefault(j, rep.time_s)
+            if len(self.arrival) == len(live) and rep.time_s >= max(self.arrival.values()):
+                self.parts.setdefault(j, rep.score)
+        if len(self.parts) == len(live):
+            es, c = self.es, self.current
+            es.measured[c], es.values[c] = True, sum(self.parts.values())
+            es.measured_at.append((self.world.episode, self.env.now))
+            self._next(live)
+
+    def _next(self, live: np.ndarray) -> None:
+        es = self.es
+        nxt = B.next_combination(self.positions(live), es.candidates_m, es.combos, es.measured)
+        if nxt is None:
+            es.complete = True
+            es.sweep_records.pop()  # this episode counts up to now only
+            es.partial_j = self.energy_now_j()
+            es.end = (self.world.episode, self.env.now)
+            self._hold_best(live)
+            return
+        self.current, targets = nxt
+        self.arrival, self.parts = {}, {}
+        for j, t in zip(live.tolist(), targets, strict=True):
+            self.send(j, t)
+
+    def _hold_best(self, live: np.ndarray) -> None:
+        es = self.es
+        self.mode = "hold"
+        best = es.best
+        if best is None:  # nothing measured yet: the combination the sweep would start with
+            nxt = B.next_combination(self.positions(live), es.candidates_m, es.combos, np.zeros_like(es.measured))
+            targets = nxt[1]
+        else:
+            cand = es.candidates_m[es.combos[best]]
+            k = min(len(live), len(cand))
+            order, _, _ = B.assign(self.positions(live)[:k], cand[:k])
+            targets = cand[:k][order]
+        for j, t in zip(live.tolist(), targets, strict=False):
+            self.send(j, t)
+
+
+class ISController(Controller):
+    """Iterative search: association + location updates at the scans until no improvement."""
+
+    def __init__(self, world: World, team: Team) -> None:
+        super().__init__(world, team)
+        self.done = False
+        self.best_value = -1
+        self.best_positions: np.ndarray | None = None
+        self.best_live: np.ndarray | None = None
+        self.iterations = 0
+        self.values: list[int] = []
+        self.end: tuple[float, float] | None = None  # (time_s, search energy J)
+        self.altitude_m = team.scenario["uavs.altitude_min_m"]
+
+    def on_scan(self, xy: np.ndarray, time_s: float) -> None:
+        if self.done:
+            return
+        live = self.live()
+        if len(live) == 0 or not self.reported(live):
+            return
+        if any(
+            self.command[j] >= 0 and not (self.latest[j].arrived and self.latest[j].command == self.command[j])
+            for j in live.tolist()
+        ):
+            return  # still flying the last update: wait for the next scan
+        pos = self.positions(live)
+        value = B.served_count(xy, pos, self.radio)
+        self.values.append(value)
+        if value > self.best_value:
+            self.best_value, self.best_positions, self.best_live = value, pos, live
+            new = B.is_update(xy, pos, self.radio, self.altitude_m)
+            moves = [self._moves(p, t) for p, t in zip(pos, new, strict=True)]
+            if any(moves):
+                self.iterations += 1
+                for j, t in zip(live.tolist(), new, strict=True):
+                    self.send(j, t)
+                return
+        self._stop(live)
+
+    def _moves(self, position_m: np.ndarray, target_m: np.ndarray) -> bool:
+        return self.team.toward(position_m, target_m) != STATIONARY
+
+    def _stop(self, live: np.ndarray) -> None:
+        self.done = True
+        self.end = (self.env.now, self.energy_now_j())
+        if self.best_positions is not None:
+            for j, t in zip(self.best_live.tolist(), self.best_positions, strict=True):
+                if self.world.active[j]:
+                    self.send(j, t)
+
+    def episode_stats(self) -> dict[str, Any]:
+        out = super().episode_stats()
+        out |= {
+            "is_iterations": self.iterations,
+            "is_converged": self.done,
+            "is_best_value": self.best_value,
+            "is_end_s": self.end[0] if self.end else math.nan,
+            "is_search_energy_kj": (self.end[1] if self.end else self.energy_now_j()) / 1000.0,
+        }
+        return out
+
+
+class CQLController(Controller):
+    """CQL: k-means clusters at every scan, one per live UAV, sent to the UAVs."""
+
+    def __init__(self, world: World, team: Team) -> None:
+        super().__init__(world, team)
+        self.pending: tuple[np.ndarray, float] | None = None
+        self.rng = stream(team.seed, "controller", "kmeans", world.episode)
+        self.clusterings = 0
+
+    def on_scan(self, xy: np.ndarray, time_s: float) -> None:
+        self.pending = (xy, time_s)
+        self._cluster()
+
+    def on_reports(self, j: int, rep: Report) -> None:
+        if self.pending is not None:
+            self._cluster()
+
+    def _cluster(self) -> None:
+        live = self.live()
+        if len(live) == 0 or not self.reported(live) or self.pending is None:
+            return
+        xy, _ = self.pending
+        self.pending = None
+        if len(xy) == 0:
+            return
+        centroids, labels = B.kmeans(xy, len(live), int(self.rng.integers(2**31)))
+        which = B.match(self.positions(live)[:, :2], centroids)
+        id_bits = max(1, math.ceil(math.log2(max(len(xy), 2))))
+        self.clusterings += 1
+        for j, c in zip(live.tolist(), which.tolist(), strict=True):
+            if c < 0:
+                continue
+            members = np.flatnonzero(labels == c)
+            target = np.array([*centroids[c], self.latest[j].position_m[2]])
+            self.send(j, target, members, extra_bits=id_bits * len(members))
+
+    def episode_stats(self) -> dict[str, Any]:
+        return super().episode_stats() | {"cql_clusterings": self.clusterings}
+
+
+_CONTROLLERS: dict[str, type[Controller]] = {"es": ESController, "is": ISController, "cql": CQLController}
+
+
+# --- the factory --------------------------------------------------------------------------
+
+
+def make_baseline_policies(scenario: Scenario, seed: int, n_slots: int | None = None) -> list[CommandedPolicy]:
+    """The UAV policies of the scenario's baseline (``method`` cql, is or es), sharing a team.
+
+    Args:
+        scenario: The validated scenario.
+        seed: The run seed.
+        n_slots: UAV slots (default ``uavs.count``).
+
+    Raises:
+        ScenarioError: The method needs an extra that is not installed, or the scenario does
+            not fit it.
+    """
+    s = scenario
+    method = s["method"]
+    n = s["uavs.count"] if n_slots is None else n_slots
+    if method not in _CONTROLLERS:
+        raise ScenarioError(s.source, "method", f"{method!r} is not a baseline")
+    if method == "cql":
+        try:
+            B.need_sklearn()
+        except B.MissingExtra as e:
+            raise ScenarioError(s.source, "method", f"cql {e}") from None
+    if method == "es":
+        if n != s["uavs.count"]:
+            raise ScenarioError(s.source, "method", "es sweeps a fixed fleet: uav_join events are not supported")
+        if s["uavs.count"] > s["baselines.es_grid"] ** 2:
+            raise ScenarioError(s.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
+    team = Team(s, seed, n)
+    if method == "cql":
+        space = StateSpace(
+            width_m=s["area.width_m"],
+            height_m=s["area.height_m"],
+            cell_m=s["learning.cell_m"],
+            altitude_min_m=s["uavs.altitude_min_m"],
+            altitude_max_m=s["uavs.altitude_max_m"],
+            altitude_levels=s["learning.altitude_levels"],
+            distance_edges_m=(),
+        )
+        states = B.PositionStates(space)
+        team.policies = [
+            CQLPolicy(
+                team,
+                j,
+                B.CQLLearner(
+                    states,
+                    stream(seed, "uav", j, "policy"),
+                    s["learning.learning_rate"],
+                    s["learning.discount"],
+                    s["learning.episodes"],
+                    s["learning.epsilon_schedule"],
+                    s["learning.epsilon_start"],
+                    s["learning.epsilon_end"],
+                ),
+            )
+            for j in range(n)
+        ]
+    else:
+        team.policies = [CommandedPolicy(team, j) for j in range(n)]
+    return team.policies
+
+
+def team_of(policies: list[Any]) -> Team | None:
+    """The team of a baseline's policies (None for DQLSI's)."""
+    return getattr(policies[0], "team", None) if policies else None
+
+
+__all__ = [
+    "CQLPolicy",
+    "CommandedPolicy",
+    "ControlLink",
+    "ControlParams",
+    "Controller",
+    "ESState",
+    "Report",
+    "Team",
+    "control_params",
+    "make_baseline_policies",
+    "team_of",
+]
