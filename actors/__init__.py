@@ -7,6 +7,8 @@
 * :mod:`actors.devices` -- ground devices; mobile ones wake once per movement leg.
 * :mod:`actors.monitor` -- the network samples (connected fraction, fairness, area).
 * :mod:`actors.timing` -- the event ordering shared by the actors.
+* :mod:`actors.events` -- scenario events (failures, disasters) as processes, and their log.
+* :mod:`actors.recorder` -- snapshots of an episode at a fixed period, for animations.
 
 This package imports only the models of :mod:`uavbs_des`, never its front (run API, CLI).
 """

@@ -36,6 +36,7 @@ class BroadcastParams:
         ge_p_good_to_bad, ge_p_bad_to_good: GE transition probabilities per copy on a link.
         ge_loss_bad: Loss probability in the GE bad state.
         range_m: Largest UAV-to-UAV distance of a link (m).
+        link_rate_bps: Link rate (bit/s); each copy is delayed E / rate more (serialisation).
     """
 
     message_bits: int
@@ -47,6 +48,7 @@ class BroadcastParams:
     ge_p_bad_to_good: float = 0.5
     ge_loss_bad: float = 1.0
     range_m: float = math.inf
+    link_rate_bps: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -153,10 +155,11 @@ class BroadcastChannel:
         # A loss draw and a jitter draw per copy: a fixed use of the stream whatever happens.
         u_loss, u_jitter = self.rng.random((2, k)).tolist()
         xy = self.world.uav_xy_now().tolist() if self.impairments else None
+        serialisation_s = self.p.message_bits / self.p.link_rate_bps  # 0.0 at an infinite rate
         arrivals: dict[float, list[int]] = {}  # copies with equal delays share one event
         for j, r in enumerate(receivers):
             p_loss = self._loss_probability(sender, r)
-            delay = self.p.delay_s + self.p.delay_jitter_s * u_jitter[j]
+            delay = self.p.delay_s + serialisation_s + self.p.delay_jitter_s * u_jitter[j]
             for imp in self.impairments:
                 if imp.covers(now, xy[sender]) or imp.covers(now, xy[r]):
                     p_loss = 1.0 - (1.0 - p_loss) * (1.0 - imp.extra_loss)

@@ -17,11 +17,13 @@ import simpy
 from actors.battery import Battery
 from actors.broadcast import BroadcastChannel, BroadcastParams
 from actors.devices import DeviceField, MobilityParams
+from actors.events import EventRunner, UAVSlot
 from actors.monitor import Monitor
 from actors.uav import UAV
 from uavbs_des.channel import RadioParams, associate, connection_scores
 from uavbs_des.config import Scenario
 from uavbs_des.energy import RotorcraftParams, propulsion_power
+from uavbs_des.events import build_events, uav_slots
 from uavbs_des.placement import place_devices
 from uavbs_des.policy import Policy
 from uavbs_des.streams import stream
@@ -100,6 +102,12 @@ class World:
         channel: The broadcast channel.
         monitor: The network sampler.
         deaths: (agent, time_s, cause) of every UAV that died, in order.
+        events: The scenario's events; ``event_runner.rows`` is their log.
+        entered: Which UAVs have entered the episode: all but the slots of ``uav_join`` events,
+            which get an index after the ``uavs.count`` UAVs, a :class:`actors.events.UAVSlot`
+            in ``uavs`` and no process until they join (:meth:`join_uav`).
+        done: Fires when every UAV that entered has left.
+        controller: The central controller of a baseline, None for DQLSI.
     """
 
     def __init__(
@@ -113,7 +121,8 @@ class World:
         s = scenario
         self.scenario, self.seed, self.episode = s, seed, episode
         self.env = simpy.Environment()
-        self.n_uavs = s["uavs.count"]
+        self.events = build_events(s)
+        self.n_uavs = uav_slots(s)  # uavs.count, plus a slot per uav_join
         if len(policies) != self.n_uavs:
             raise ValueError(f"need {self.n_uavs} policies, got {len(policies)}")
         self.width_m, self.height_m = s["area.width_m"], s["area.height_m"]
@@ -140,14 +149,16 @@ class World:
         self._links: np.ndarray | None = None
 
         # UAV legs: from p0 at time t0, constant velocity until t_stop, then still.
-        self._uav_p0 = start_positions(s)
+        # The slots of uav_join events wait at the lower corner, not flying, until they join.
+        self._uav_p0 = np.vstack([start_positions(s), np.tile(self.lower, (self.n_uavs - s["uavs.count"], 1))])
         self._uav_vel = np.zeros((self.n_uavs, 3))
         self._uav_t0 = np.zeros(self.n_uavs)
         self._uav_t_stop = np.zeros(self.n_uavs)
         self._uav_p1 = self._uav_p0.copy()  # where the current leg ends
         self._xyz_t: float | None = None
         self._xyz = self._uav_p0
-        self.active = np.ones(self.n_uavs, dtype=bool)
+        self.active = np.arange(self.n_uavs) < s["uavs.count"]
+        self.entered = self.active.copy()
         #: others[j]: mask of every UAV but j.
         self.others = ~np.eye(self.n_uavs, dtype=bool)
 
@@ -160,12 +171,21 @@ class World:
 
         self.channel = BroadcastChannel(self, broadcast_params(s), stream(seed, "channel", episode), trace_messages)
         jitter = s["uavs.start_jitter_s"]
-        self.uavs: list[UAV] = []
-        for j in range(self.n_uavs):
+        self.uavs: list[UAV | UAVSlot] = []
+        for j in range(s["uavs.count"]):
             delay = jitter * stream(seed, "uav", j, "start", episode).random() if jitter > 0 else 0.0
             self.uavs.append(UAV(self, j, policies[j], Battery(s["uavs.battery_j"]), delay))
+        for j in range(s["uavs.count"], self.n_uavs):
+            self.uavs.append(UAVSlot(self, j, policies[j], Battery(s["uavs.battery_j"])))
         self.monitor = Monitor(self, s["metrics.sample_period_s"], s["metrics.area_cell_m"])
-        self.done = simpy.AllOf(self.env, [u.process for u in self.uavs])
+        # A baseline's policies start their central controller in the episode (actors/controller.py).
+        joined = [p.join_world(self) for p in policies if hasattr(p, "join_world")]
+        self.controller = joined[0] if joined else None
+        # As simpy.AllOf over the UAV processes, but also waiting for the UAVs that join.
+        self.done = self.env.event()
+        for u in self.uavs[: s["uavs.count"]]:
+            u.process.callbacks.append(self._uav_ended)
+        self.event_runner = EventRunner(self, self.events)
 
     # --- running ------------------------------------------------------------------------
 
@@ -177,6 +197,26 @@ class World:
     def run_until(self, time_s: float) -> None:
         """Advance the episode to ``time_s`` (s), for stepping it from outside."""
         self.env.run(until=time_s)
+
+    def _uav_ended(self, _process) -> None:
+        if not self.done.triggered and all(u.process.processed for u in self.uavs if u.process is not None):
+            self.done.succeed()
+
+    def join_uav(self, j: int, position_m, battery_j: float) -> bool:
+        """Slot ``j`` (of a ``uav_join`` event) enters now at ``position_m`` (x, y, h in m) with a
+        battery of ``battery_j`` (J) and its policy; False if it has already joined."""
+        slot = self.uavs[j]
+        if not isinstance(slot, UAVSlot) or self.done.triggered:
+            return False
+        here = np.asarray(position_m, dtype=float)
+        self.set_uav_leg(j, here, here, 0.0)
+        self._xyz_t = None  # a jump, not a continuous leg: positions at this instant change
+        self.active[j] = self.entered[j] = True
+        self.version += 1
+        uav = UAV(self, j, slot.policy, Battery(battery_j), 0.0)
+        self.uavs[j] = uav
+        uav.process.callbacks.append(self._uav_ended)
+        return True
 
     # --- UAV state ----------------------------------------------------------------------
 

@@ -1,4 +1,4 @@
-"""Command-line interface: ``uavbs-des run | validate | sweep``.
+"""Command-line interface: ``uavbs-des run | validate | sweep | reproduce | plot``.
 
 Every user error (a scenario that does not parse, an unknown key, a bad value, a malformed
 ``--set``) ends with one line on stderr that starts with ``error:``, exit status 2, and
@@ -40,20 +40,74 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     seed = scenario["seed"]
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.scenario).stem}-seed{seed}"
-    total = scenario["learning.episodes"] + scenario["learning.eval_episodes"]
+    policies = _policies(args, scenario, seed)
+    total = scenario["learning.episodes"] * (not args.eval_only) + scenario["learning.eval_episodes"]
     bar = progress_bar(total, Path(args.scenario).stem, "episode", args.quiet)
     try:
-        result = run(scenario, seed, progress=None if bar is None else lambda done, _total: bar.update(done - bar.n))
+        update = None if bar is None else lambda done, _total: bar.update(done - bar.n)
+        result = run(scenario, seed, policies=policies, progress=update, learn=not args.eval_only)
     finally:
         if bar is not None:
             bar.close()
     write_run(result, out)
+    if args.save_policy:
+        from uavbs_des.policy_io import save_policies
+
+        save_policies(args.save_policy, result.policies, scenario, seed, result.rng_states)
     if not args.quiet:
         s = result.summary()
         print(
             f"{Path(args.scenario).stem} seed {seed}: connected {s['connected_fraction']:.1%}, "
             f"fairness {s['fairness']:.3f}, energy {s['energy_kj_per_agent']:.1f} kJ per agent, "
             f"{len(s['deaths'])} deaths (means of {s['eval_episodes']} evaluation episodes) -> {out}"
+        )
+    return 0
+
+
+def _policies(args: argparse.Namespace, scenario: Scenario, seed: int):
+    """The policies of ``--load-policy`` (None: fresh ones); checks ``--save-policy`` first, so
+    that a bad path fails before the run."""
+    from uavbs_des.policy_io import check_writable, load_into
+    from uavbs_des.run import make_policies
+
+    if getattr(args, "save_policy", None):
+        check_writable(args.save_policy)
+    if getattr(args, "eval_only", False) and not args.load_policy:
+        raise ScenarioError("--eval-only", None, "needs --load-policy FILE (trained Q tables to evaluate)")
+    if not getattr(args, "load_policy", None):
+        return None
+    return load_into(args.load_policy, make_policies(scenario, seed))
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    from uavbs_des.animate import animate_scenario, check_output
+
+    scenario = _scenario(args)
+    check_output(args.out)
+    for flag, value in (("--frame-s", args.frame_s), ("--fps", args.fps)):
+        if not value > 0:
+            raise ScenarioError(flag, None, f"must be a number > 0, got {value:g}")
+    if args.max_frames < 1:
+        raise ScenarioError("--max-frames", None, f"must be an integer >= 1, got {args.max_frames}")
+    seed = scenario["seed"]
+    policies = _policies(args, scenario, seed)
+    bar = progress_bar(None, Path(args.scenario).stem, "frame", args.quiet)
+
+    def update(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    try:
+        progress = None if bar is None else update
+        res = animate_scenario(scenario, seed, args.out, policies, args.frame_s, args.fps, args.max_frames, progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    if not args.quiet:
+        print(
+            f"{Path(args.scenario).stem} seed {seed}: episode {res.episode}, {res.frames} frames "
+            f"({res.start_s:g}-{res.end_s:g} s), {len(res.events)} events; simulated in {res.record_s:.1f} s, "
+            f"drawn in {res.draw_s:.1f} s -> {res.path}"
         )
     return 0
 
@@ -99,7 +153,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, help="run seed (seed)")
     r.add_argument("--out", help="output folder (default runs/SCENARIO-seedS)")
     r.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    r.add_argument("--save-policy", metavar="FILE", help="write the trained Q tables to FILE (.npz)")
+    r.add_argument("--load-policy", metavar="FILE", help="start from the Q tables of FILE (from --save-policy)")
+    r.add_argument("--eval-only", action="store_true", help="with --load-policy: skip the learning episodes")
     r.set_defaults(func=cmd_run)
+
+    a = sub.add_parser("animate", help="animate the first evaluation episode of a scenario (GIF or MP4)")
+    scenario_args(a)
+    a.add_argument("--out", required=True, help="FILE.gif, or FILE.mp4 (needs ffmpeg)")
+    a.add_argument("--episodes", type=int, help="learning episodes before it (learning.episodes)")
+    a.add_argument("--seed", type=int, help="run seed (seed)")
+    a.add_argument("--load-policy", metavar="FILE", help="use the Q tables of FILE instead of training")
+    a.add_argument("--frame-s", type=float, default=1.0, help="simulated seconds per frame (default 1)")
+    a.add_argument("--fps", type=float, default=10.0, help="frames per second of the movie (default 10)")
+    a.add_argument("--max-frames", type=int, default=500, help="most frames (default 500)")
+    a.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    a.set_defaults(func=cmd_animate)
 
     v = sub.add_parser("validate", help="check a scenario file without running it")
     scenario_args(v)
@@ -112,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://HOST:8786")
     w.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
     w.set_defaults(func=cmd_sweep)
+
+    from uavbs_des.reproduce import add_subcommands  # reproduce, plot
+
+    add_subcommands(sub)
     return p
 
 

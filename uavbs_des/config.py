@@ -20,7 +20,7 @@ from uavbs_des import constants as C
 from uavbs_des.placement import PLACEMENTS
 from uavbs_des.qlearning import EPSILON_SCHEDULES
 
-METHODS = ("dqlsi",)
+METHODS = ("dqlsi", "cql", "is", "es")  # DQLSI and the paper's three baselines (uavbs_des.baselines)
 MOBILITY_MODELS = ("random_walk", "random_waypoint")
 LOSS_MODELS = ("iid", "gilbert_elliott")
 
@@ -31,6 +31,14 @@ class ScenarioError(ValueError):
     def __init__(self, source: str, key: str | None, message: str) -> None:
         self.source, self.key = source, key
         super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+
+
+class SubkeyError(ValueError):
+    """A checker's error about one part of a structured value (``[1].uav`` of ``events``)."""
+
+    def __init__(self, subkey: str, message: str) -> None:
+        self.subkey, self.message = subkey, message
+        super().__init__(f"{subkey}: {message}")
 
 
 # --- value checkers: each returns the normalised value or raises ValueError(allowed) ---------
@@ -123,6 +131,12 @@ def points3(v: Any) -> list[list[float]]:
         raise ValueError(what) from None
 
 
+def _events(v: Any) -> list[dict[str, Any]]:
+    from uavbs_des.events import check_events  # not at the top: events.py imports this module
+
+    return check_events(v)
+
+
 @dataclass(frozen=True)
 class Key:
     """One scenario key: its checker, default, unit and meaning (used for the README table)."""
@@ -142,7 +156,13 @@ def _k(check, default, unit, doc) -> Key:
 SCHEMA: dict[str, Key] = {
     "name": _k(text, "", "", "Free-text name of the scenario."),
     "seed": _k(integer(0), 0, "", "Run seed; every actor's stream derives from it (--seed)."),
-    "method": _k(choice(*METHODS), "dqlsi", "", "Placement method: dqlsi."),
+    "method": _k(
+        choice(*METHODS),
+        "dqlsi",
+        "",
+        "Placement method: dqlsi, or a baseline: cql (cluster Q-learning), is (iterative search), "
+        "es (exhaustive search); see docs/REPRODUCTION.md.",
+    ),
     "area.width_m": _k(number(0, lo_open=True), 1000.0, "m", "Width (x) of the area."),
     "area.height_m": _k(number(0, lo_open=True), 1000.0, "m", "Height (y) of the area."),
     "uavs.count": _k(integer(1, 64), 4, "", "Number of UAV-BSs."),
@@ -168,7 +188,7 @@ SCHEMA: dict[str, Key] = {
     "channel.attenuation_db": _k(number(), -38.46, "dB", "eta, attenuation at 1 m."),
     "channel.path_loss_exponent": _k(number(0, lo_open=True), 2.0, "", "alpha, path-loss exponent."),
     "channel.noise_dbm": _k(number(), -107.0, "dBm", "sigma^2, noise power at a device."),
-    "channel.sinr_threshold_db": _k(number(), -2.0, "dB", "gamma_th, SINR needed to be served."),
+    "channel.sinr_threshold_db": _k(number(), -2.5, "dB", "gamma_th, SINR needed to be served."),
     "energy.blade_profile_power_w": _k(
         number(0), C.BLADE_PROFILE_POWER_W, "W", "P0 of Zeng's model (hover blade profile)."
     ),
@@ -216,6 +236,12 @@ SCHEMA: dict[str, Key] = {
         "m",
         "UAV-to-UAV range; copies go only to UAVs within it.",
     ),
+    "broadcast.link_rate_bps": _k(
+        number(0, lo_open=True),
+        math.inf,
+        "bit/s",
+        "Link rate; each copy is delayed E / rate more (serialisation, no queueing).",
+    ),
     "broadcast.period_steps": _k(integer(1), 1, "step", "An agent broadcasts every k-th decision."),
     "broadcast.max_age_s": _k(
         number(0, lo_open=True), math.inf, "s", "Received scores older than this count as missing."
@@ -246,6 +272,20 @@ SCHEMA: dict[str, Key] = {
     ),
     "metrics.area_cell_m": _k(number(0, lo_open=True), 50.0, "m", "Raster cell of the area estimate."),
     "output.trace_messages": _k(boolean, False, "", "Write every message copy to messages.csv."),
+    "baselines.scan_period_s": _k(
+        number(0, lo_open=True), 30.0, "s", "Baselines: time between two scans of the device positions."
+    ),
+    "baselines.scan_bits_per_device": _k(integer(0), 64, "bit", "Baselines: bits per device in a scan."),
+    "baselines.command_bits": _k(integer(0), 96, "bit", "Baselines: bits of a command (CQL: + log2 M per member)."),
+    "baselines.report_bits": _k(integer(0), 128, "bit", "Baselines: bits of a UAV's report to the controller."),
+    "baselines.link_delay_s": _k(number(0), 0.0, "s", "Baselines: one-way delay of a control message."),
+    "baselines.link_loss_probability": _k(
+        number(0, 1, hi_open=True), 0.0, "", "Baselines: probability that a control message is lost."
+    ),
+    "baselines.es_grid": _k(
+        integer(1, 10), 3, "", "ES: candidate positions per side of the area, at the lowest altitude."
+    ),
+    "events": _k(_events, [], "", "Failure and disaster events: [[events]] tables, see docs/EVENTS.md."),
 }
 
 
@@ -313,6 +353,8 @@ def _check_key(source: str, key: str, value: Any) -> Any:
         raise ScenarioError(source, key, f"unknown key{hint}")
     try:
         return spec.check(value)
+    except SubkeyError as e:
+        raise ScenarioError(source, key + e.subkey, e.message) from None
     except ValueError as e:
         raise ScenarioError(source, key, f"must be {e}, got {value!r}") from None
 
@@ -343,6 +385,13 @@ def _cross_check(s: Scenario) -> Scenario:
                 "uavs.start_positions_m",
                 f"position {i} {[x, y, z]} lies outside the area or altitude band",
             )
+    if v.get("events"):
+        from uavbs_des.events import cross_check
+
+        try:
+            cross_check(v)
+        except SubkeyError as e:
+            raise ScenarioError(src, "events" + e.subkey, e.message) from None
     return s
 
 

@@ -17,6 +17,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from actors.events import EVENT_COLUMNS
 from uavbs_des.run import AGENT_COLUMNS, EPISODE_COLUMNS, SAMPLE_COLUMNS, RunResult
 
 MESSAGE_COLUMNS = ("episode", "sent_s", "sender", "receiver", "step", "bits", "outcome", "arrival_s")
@@ -74,7 +75,8 @@ def json_text(obj: Any) -> str:
 
 
 def write_run(result: RunResult, out_dir: str | Path) -> list[Path]:
-    """Write ``episodes.csv``, ``overall.csv``, ``samples.csv``, ``summary.json`` (and
+    """Write ``episodes.csv``, ``overall.csv``, ``samples.csv``, ``events.csv`` (one row per
+    scenario event fired; only the header when none did), ``summary.json`` (and
     ``messages.csv`` when tracing).
 
     Returns:
@@ -86,6 +88,7 @@ def write_run(result: RunResult, out_dir: str | Path) -> list[Path]:
         "episodes.csv": csv_text(AGENT_COLUMNS, result.agent_rows),
         "overall.csv": csv_text(EPISODE_COLUMNS, result.episode_rows),
         "samples.csv": csv_text(SAMPLE_COLUMNS, result.sample_rows),
+        "events.csv": csv_text(EVENT_COLUMNS, result.event_rows),
     }
     if result.scenario["output.trace_messages"]:
         files["messages.csv"] = csv_text(MESSAGE_COLUMNS, result.message_rows)

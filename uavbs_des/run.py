@@ -19,6 +19,7 @@ import numpy as np
 from actors.world import World
 from uavbs_des import __version__
 from uavbs_des.config import Scenario
+from uavbs_des.events import uav_slots
 from uavbs_des.policy import Policy
 from uavbs_des.qlearning import DQLSIPolicy, StateSpace
 from uavbs_des.streams import stream
@@ -69,7 +70,11 @@ class RunResult:
         sample_rows: The network samples of every episode, keys :data:`SAMPLE_COLUMNS`.
         deaths: ``{agent, episode, time_s, cause}`` for every death.
         message_rows: Every message copy (only with ``output.trace_messages``).
-        policies: The trained policies.
+        event_rows: Every scenario event that fired, keys ``actors.events.EVENT_COLUMNS``.
+        policies: The trained policies, one per UAV slot (``uavs.count`` plus the joins).
+        rng_states: Each policy's random-stream state when the learning episodes ended (None
+            for a policy without one); ``--save-policy`` stores it, so that the evaluation of
+            the saved policies repeats this run's evaluation exactly.
     """
 
     scenario: Scenario
@@ -79,7 +84,9 @@ class RunResult:
     sample_rows: list[dict[str, Any]] = field(default_factory=list)
     deaths: list[dict[str, Any]] = field(default_factory=list)
     message_rows: list[tuple] = field(default_factory=list)
+    event_rows: list[dict[str, Any]] = field(default_factory=list)
     policies: list[Policy] = field(default_factory=list)
+    rng_states: list[dict | None] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """Headline metrics: means over the evaluation episodes, plus totals of the channel."""
@@ -89,30 +96,37 @@ class RunResult:
             return float(np.mean([r[k] for r in ev]))
 
         rows = self.episode_rows
+        n_slots = uav_slots(self.scenario)  # per-agent figures count the uav_join slots too
         return {
             "version": __version__,
             "seed": self.seed,
             "scenario": self.scenario.source,
             "overrides": list(self.scenario.overrides),
-            "learning_episodes": self.scenario["learning.episodes"],
+            "learning_episodes": sum(r["phase"] == "learn" for r in self.episode_rows),
             "eval_episodes": len(ev),
             "connected_fraction": mean("connected_fraction"),
             "fairness": mean("fairness"),
             "area_km2": mean("area_km2"),
             "energy_kj": mean("energy_kj"),
-            "energy_kj_per_agent": mean("energy_kj") / self.scenario["uavs.count"],
+            "energy_kj_per_agent": mean("energy_kj") / n_slots,
             "messages": {k: int(sum(r[f"messages_{k}"] for r in rows)) for k in ("sent", "delivered", "lost")}
             | {"bits": int(sum(r["bits"] for r in rows))},
-            "bit_budget_per_agent_step": (self.scenario["uavs.count"] - 1) * self.scenario["broadcast.message_bits"],
+            "bit_budget_per_agent_step": (n_slots - 1) * self.scenario["broadcast.message_bits"],
             "max_bits_per_agent_step": int(max(r["max_bits_per_agent_step"] for r in rows)),
             "deaths": self.deaths,
+            "events_fired": len(self.event_rows),
             "config": self.scenario.nested(),
         }
 
 
 def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
-    """One DQLSI policy per UAV, each with its own stream."""
+    """One DQLSI policy per UAV slot (``uavs.count`` plus the ``uav_join`` events), each with
+    its own stream; for a baseline (``method`` cql, is or es), its commanded UAV policies."""
     s = scenario
+    if s["method"] != "dqlsi":
+        from actors.controller import make_baseline_policies
+
+        return make_baseline_policies(s, seed, uav_slots(s))
     space = StateSpace(
         width_m=s["area.width_m"],
         height_m=s["area.height_m"],
@@ -133,7 +147,7 @@ def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
             epsilon_start=s["learning.epsilon_start"],
             epsilon_end=s["learning.epsilon_end"],
         )
-        for j in range(s["uavs.count"])
+        for j in range(uav_slots(s))
     ]
 
 
@@ -189,30 +203,44 @@ def episode_rows(world: World, phase: str) -> tuple[list[dict], dict]:
     return agents, overall
 
 
+def _rng_state(policy: Policy) -> dict | None:
+    rng = getattr(policy, "rng", None)
+    return rng.bit_generator.state if isinstance(rng, np.random.Generator) else None
+
+
 def run(
     scenario: Scenario,
     seed: int | None = None,
     policies: list[Policy] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    learn: bool = True,
 ) -> RunResult:
     """Train and evaluate a scenario.
 
     Args:
         scenario: The validated scenario.
         seed: The run seed; the scenario's ``seed`` when None.
-        policies: Policies to start from (e.g. loaded); fresh DQLSI agents when None.
+        policies: Policies to start from (e.g. loaded); fresh DQLSI agents when None (the
+            slot of a ``uav_join`` event with a ``policy`` file starts from that file).
         progress: Called as ``progress(done, total)`` after each episode.
+        learn: False skips the learning episodes: only the evaluation episodes run, numbered
+            as in a full run (``learning.episodes`` on), e.g. for loaded policies.
 
     Returns:
         The rows of every episode and the trained policies.
     """
     seed = scenario["seed"] if seed is None else seed
     if policies is None:
-        policies = make_policies(scenario, seed)
+        from uavbs_des.policy_io import apply_join_policies
+
+        policies = apply_join_policies(scenario, make_policies(scenario, seed))
     n_learn, n_eval = scenario["learning.episodes"], scenario["learning.eval_episodes"]
     result = RunResult(scenario, seed, policies=policies)
-    for ep in range(n_learn + n_eval):
+    first = 0 if learn else n_learn
+    for ep in range(first, n_learn + n_eval):
         phase = "learn" if ep < n_learn else "eval"
+        if ep == n_learn:
+            result.rng_states = [_rng_state(p) for p in policies]
         world = run_episode(scenario, seed, ep, policies, phase == "learn")
         agents, overall = episode_rows(world, phase)
         result.agent_rows.extend(agents)
@@ -225,6 +253,7 @@ def run(
         result.deaths.extend({"agent": j, "episode": ep, "time_s": t, "cause": c} for j, t, c in world.deaths)
         if world.channel.trace is not None:
             result.message_rows.extend((ep, *m) for m in world.channel.trace)
+        result.event_rows.extend(world.event_runner.rows)
         if progress is not None:
-            progress(ep + 1, n_learn + n_eval)
+            progress(ep + 1 - first, n_learn + n_eval - first)
     return result
