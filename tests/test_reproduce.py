@@ -1,7 +1,7 @@
 """``uavbs-des reproduce`` and ``uavbs-des plot``: files, determinism across workers, errors.
 
-The full ``--quick`` reproduction takes a few minutes; it runs only with UAVBS_QUICK=1. The
-always-on tests run the same code path on a tiny plan.
+The full ``--quick`` reproduction (about 1.5 minutes here) runs in every test run, as the
+issue asks; the other tests run the same code path on a tiny plan.
 """
 
 from __future__ import annotations
@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 from pathlib import Path
 
 import pytest
@@ -154,7 +153,6 @@ def test_calibration_table(tmp_path: Path):
     assert "| -3 | 2 |" in text and "| 0 | 2 |" in text
 
 
-@pytest.mark.skipif(os.environ.get("UAVBS_QUICK") != "1", reason="the full --quick run takes minutes: UAVBS_QUICK=1")
 def test_full_quick_reproduction(tmp_path: Path):
     out = tmp_path / "quick"
     assert main(["reproduce", "--out", str(out), "--quick", "--quiet"]) == 0
