@@ -46,11 +46,11 @@ import numpy as np
 import simpy
 
 from actors.timing import Late
+from actors.world import state_space
 from uavbs_des import baselines as B
 from uavbs_des.channel import RadioParams
 from uavbs_des.config import Scenario, ScenarioError
 from uavbs_des.policy import STATIONARY, Observation
-from uavbs_des.qlearning import StateSpace
 from uavbs_des.streams import stream
 
 if TYPE_CHECKING:
@@ -671,15 +671,7 @@ def make_baseline_policies(scenario: Scenario, seed: int, n_slots: int | None = 
             raise ScenarioError(s.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
     team = Team(s, seed, n)
     if method == "cql":
-        space = StateSpace(
-            width_m=s["area.width_m"],
-            height_m=s["area.height_m"],
-            cell_m=s["learning.cell_m"],
-            altitude_min_m=s["uavs.altitude_min_m"],
-            altitude_max_m=s["uavs.altitude_max_m"],
-            altitude_levels=s["learning.altitude_levels"],
-            distance_edges_m=(),
-        )
+        space = state_space(s, neighbour_distances=False)
         states = B.PositionStates(space)
         team.policies = [
             CQLPolicy(

@@ -26,6 +26,7 @@ from uavbs_des.energy import RotorcraftParams, propulsion_power
 from uavbs_des.events import build_events, uav_slots
 from uavbs_des.placement import place_devices
 from uavbs_des.policy import Policy
+from uavbs_des.qlearning import StateSpace
 from uavbs_des.streams import stream
 
 
@@ -38,6 +39,19 @@ def radio_params(s: Scenario) -> RadioParams:
         noise_w=10.0 ** (s["channel.noise_dbm"] / 10.0) / 1000.0,
         sinr_threshold_db=s["channel.sinr_threshold_db"],
         max_devices=s["uavs.max_devices"],
+    )
+
+
+def state_space(s: Scenario, neighbour_distances: bool = True) -> StateSpace:
+    """The discretisation of a Q-learner's state (DQLSI's; CQL's drops the neighbour distances)."""
+    return StateSpace(
+        width_m=s["area.width_m"],
+        height_m=s["area.height_m"],
+        cell_m=s["learning.cell_m"],
+        altitude_min_m=s["uavs.altitude_min_m"],
+        altitude_max_m=s["uavs.altitude_max_m"],
+        altitude_levels=s["learning.altitude_levels"],
+        distance_edges_m=tuple(s["learning.distance_edges_m"]) if neighbour_distances else (),
     )
 
 

@@ -408,6 +408,24 @@ def from_mapping(table: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     return _cross_check(Scenario(vals, source))
 
 
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file.
+
+    Raises:
+        ScenarioError: The file does not exist, cannot be read or is not valid TOML.
+    """
+    src = str(path)
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ScenarioError(src, None, "no such file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ScenarioError(src, None, f"not valid TOML: {e}") from None
+    except OSError as e:
+        raise ScenarioError(src, None, f"cannot read: {e.strerror}") from None
+
+
 def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
     """Read, override and validate a scenario file.
 
@@ -420,16 +438,7 @@ def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
         ScenarioError: The file does not exist or parse, or a key or value is not allowed.
     """
     src = str(path)
-    try:
-        with open(path, "rb") as f:
-            table = tomllib.load(f)
-    except FileNotFoundError:
-        raise ScenarioError(src, None, "no such file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ScenarioError(src, None, f"not valid TOML: {e}") from None
-    except OSError as e:
-        raise ScenarioError(src, None, f"cannot read: {e.strerror}") from None
-    scenario = from_mapping(table, src)
+    scenario = from_mapping(read_toml(path), src)
     parsed = parse_overrides(overrides)
     return scenario.with_overrides(parsed) if parsed else scenario
 

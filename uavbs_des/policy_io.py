@@ -23,7 +23,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from uavbs_des import __version__
+from uavbs_des.atomic import write_atomic
 from uavbs_des.config import Scenario, ScenarioError
 from uavbs_des.policy import ACTIONS, Policy
 from uavbs_des.qlearning import QTable
@@ -125,25 +125,11 @@ def save_policies(
             info.compress_type = zipfile.ZIP_DEFLATED
             with zf.open(info, "w") as f:
                 np.lib.format.write_array(f, np.asarray(arr), allow_pickle=False)
-    _write_bytes_atomic(path, buf.getvalue())
-    return path
-
-
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        write_atomic(path, buf.getvalue())
     except OSError as e:
         raise PolicyFileError(str(path), None, f"cannot write: {e.strerror}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    return path
 
 
 def check_writable(path: str | Path) -> None:

@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from actors.world import World
+from actors.world import World, state_space
 from uavbs_des import __version__
 from uavbs_des.config import Scenario
 from uavbs_des.events import uav_slots
 from uavbs_des.policy import Policy
-from uavbs_des.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.qlearning import DQLSIPolicy
 from uavbs_des.streams import stream
 
 AGENT_COLUMNS = (
@@ -127,15 +127,7 @@ def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
         from actors.controller import make_baseline_policies
 
         return make_baseline_policies(s, seed, uav_slots(s))
-    space = StateSpace(
-        width_m=s["area.width_m"],
-        height_m=s["area.height_m"],
-        cell_m=s["learning.cell_m"],
-        altitude_min_m=s["uavs.altitude_min_m"],
-        altitude_max_m=s["uavs.altitude_max_m"],
-        altitude_levels=s["learning.altitude_levels"],
-        distance_edges_m=tuple(s["learning.distance_edges_m"]),
-    )
+    space = state_space(s)
     return [
         DQLSIPolicy(
             space,

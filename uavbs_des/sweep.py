@@ -37,10 +37,8 @@ import math
 import os
 import signal
 import sys
-import tempfile
 import threading
 import time
-import tomllib
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping
@@ -52,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from uavbs_des import __version__
-from uavbs_des.config import SCHEMA, Scenario, ScenarioError, load_scenario
+from uavbs_des.config import SCHEMA, Scenario, ScenarioError, load_scenario, read_toml
 from uavbs_des.results import csv_text, json_text, write_atomic
 from uavbs_des.run import RunResult, run
 
@@ -241,15 +239,7 @@ def load_sweep(path: str | Path) -> Sweep:
             usable; the message names the file and the key.
     """
     src = str(path)
-    try:
-        with open(path, "rb") as f:
-            raw = tomllib.load(f)
-    except FileNotFoundError:
-        raise ScenarioError(src, None, "no such file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ScenarioError(src, None, f"not valid TOML: {e}") from None
-    except OSError as e:
-        raise ScenarioError(src, None, f"cannot read: {e.strerror}") from None
+    raw = read_toml(path)
     for k in raw:
         if k not in SWEEP_KEYS:
             near = difflib.get_close_matches(k, SWEEP_KEYS, n=1)
@@ -676,20 +666,6 @@ def rows(sweep: Sweep, out_dir: str | Path) -> list[dict[str, Any]]:
     return out
 
 
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _csv_value(v: Any) -> Any:
     if v is None:
         return ""
@@ -712,5 +688,5 @@ def gather(sweep: Sweep, out_dir: str | Path) -> Path:
         return path
     buf = pa.BufferOutputStream()
     pq.write_table(pa.Table.from_pylist(table), buf)
-    _write_bytes_atomic(out / RESULTS_PARQUET, buf.getvalue().to_pybytes())
+    write_atomic(out / RESULTS_PARQUET, buf.getvalue().to_pybytes())
     return path
