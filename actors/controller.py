@@ -51,6 +51,7 @@ from uavbs_des import baselines as B
 from uavbs_des.channel import RadioParams
 from uavbs_des.config import Scenario, ScenarioError
 from uavbs_des.policy import STATIONARY, Observation
+from uavbs_des.qlearning import DQLSIPolicy
 from uavbs_des.streams import stream
 
 if TYPE_CHECKING:
@@ -340,7 +341,7 @@ class CQLPolicy(CommandedPolicy):
         learner: Its Q-learner (kept across the episodes).
     """
 
-    def __init__(self, team: Team, index: int, learner: B.CQLLearner) -> None:
+    def __init__(self, team: Team, index: int, learner: DQLSIPolicy) -> None:
         self.learner = learner
         super().__init__(team, index)
         self.cluster_rewards = 0.0
@@ -364,7 +365,7 @@ class CQLPolicy(CommandedPolicy):
             return None
         self._members_acted = self.payload
         self._served_before = self._served(self.payload)
-        return self.learner.choose(obs)
+        return self.learner.act(obs)
 
     def _report(self, obs: Observation, action: int | None) -> None:
         ctrl = self.team.controller
@@ -376,7 +377,7 @@ class CQLPolicy(CommandedPolicy):
             return
         r = B.cluster_reward(self._served(self._members_acted), self._served_before)
         self.cluster_rewards += r
-        self.learner.update(obs, action, r, next_obs)
+        self.learner.learn(obs, action, r, next_obs)
 
 
 # --- the controllers ----------------------------------------------------------------------
@@ -672,20 +673,19 @@ def make_baseline_policies(scenario: Scenario, seed: int, n_slots: int | None = 
     team = Team(s, seed, n)
     if method == "cql":
         space = state_space(s, neighbour_distances=False)
-        states = B.PositionStates(space)
         team.policies = [
             CQLPolicy(
                 team,
                 j,
-                B.CQLLearner(
-                    states,
+                DQLSIPolicy(
+                    space,
                     stream(seed, "uav", j, "policy"),
-                    s["learning.learning_rate"],
-                    s["learning.discount"],
-                    s["learning.episodes"],
-                    s["learning.epsilon_schedule"],
-                    s["learning.epsilon_start"],
-                    s["learning.epsilon_end"],
+                    learning_rate=s["learning.learning_rate"],
+                    discount=s["learning.discount"],
+                    episodes=s["learning.episodes"],
+                    schedule=s["learning.epsilon_schedule"],
+                    epsilon_start=s["learning.epsilon_start"],
+                    epsilon_end=s["learning.epsilon_end"],
                 ),
             )
             for j in range(n)

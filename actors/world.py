@@ -51,7 +51,8 @@ def state_space(s: Scenario, neighbour_distances: bool = True) -> StateSpace:
         altitude_min_m=s["uavs.altitude_min_m"],
         altitude_max_m=s["uavs.altitude_max_m"],
         altitude_levels=s["learning.altitude_levels"],
-        distance_edges_m=tuple(s["learning.distance_edges_m"]) if neighbour_distances else (),
+        distance_edges_m=tuple(s["learning.distance_edges_m"]),
+        neighbours=neighbour_distances,
     )
 
 

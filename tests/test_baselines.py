@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -16,7 +17,7 @@ from uavbs_des import baselines as B
 from uavbs_des.cli import main
 from uavbs_des.config import ScenarioError, defaults
 from uavbs_des.policy import ACTIONS, STATIONARY, Observation
-from uavbs_des.qlearning import StateSpace
+from uavbs_des.qlearning import DQLSIPolicy, StateSpace
 from uavbs_des.run import make_policies, run
 
 LOWER = np.array([0.0, 0.0, 200.0])
@@ -149,19 +150,20 @@ def test_cql_state_is_the_position_part_of_dqlsis_state(x, y, h):
     obs = Observation(
         0, 0.0, 0, np.array([x, y, h]), np.array([150.0]), 0, np.array([np.nan]), np.array([np.nan]), 0, 0, 0
     )
-    assert B.PositionStates(space).state(obs) == space.state(obs)[:3]
+    position_only = dataclasses.replace(space, neighbours=False)
+    assert position_only.state(obs) == space.state(obs)[:3]
 
 
 def test_cql_learner_learns_only_in_learning_episodes():
-    space = StateSpace(1000.0, 1000.0, 100.0, 200.0, 400.0, 4, ())
-    learner = B.CQLLearner(B.PositionStates(space), np.random.default_rng(0), 0.5, 0.9, 10, "constant", 0.0, 0.0)
+    space = StateSpace(1000.0, 1000.0, 100.0, 200.0, 400.0, 4, (), neighbours=False)
+    learner = DQLSIPolicy(space, np.random.default_rng(0), 0.5, 0.9, 10, "constant", 0.0, 0.0)
     o = Observation(0, 0.0, 0, np.array([50.0, 50.0, 200.0]), np.zeros(0), 0, np.zeros(0), np.zeros(0), 0, 0, 0)
     learner.begin_episode(0, True)
-    learner.update(o, 3, 1.0, o)
+    learner.learn(o, 3, 1.0, o)
     assert learner.q.values((0, 0, 0))[3] == pytest.approx(0.5)
-    assert learner.choose(o) == 3
+    assert learner.act(o) == 3
     learner.begin_episode(1, False)
-    learner.update(o, 2, 5.0, o)
+    learner.learn(o, 2, 5.0, o)
     assert learner.q.values((0, 0, 0))[2] == 0.0
     assert [B.cluster_reward(a, b) for a, b in ((3, 2), (2, 2), (1, 2))] == [1.0, 0.0, -1.0]
 

@@ -57,6 +57,7 @@ def test_the_file_is_a_plain_npz_with_format_version_and_state_space(trained):
             "altitude_max_m": 400.0,
             "altitude_levels": 4,
             "distance_edges_m": [200.0, 400.0],
+            "neighbours": True,
             "agents": 4,
         }
         for j, p in enumerate(result.policies):

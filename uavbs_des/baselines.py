@@ -9,7 +9,8 @@
   devices served (:func:`served_count`), stops improving.
 * **CQL**, cluster-based Q-learning (after Liu et al., IEEE TVT 2019): k-means clusters of the
   devices (:func:`kmeans`, scikit-learn), one UAV per cluster (:func:`match`), and an
-  independent Q-learner per UAV whose state is its 3-D position (:class:`CQLLearner`).
+  independent Q-learner per UAV whose state is its 3-D position (a
+  :class:`~uavbs_des.qlearning.DQLSIPolicy` on a position-only state space).
 
 The SimPy side -- the controller, its messages and the commanded UAV policies -- is
 :mod:`actors.controller`.
@@ -19,13 +20,11 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from uavbs_des.channel import RadioParams, associate, received_power
-from uavbs_des.policy import ACTION_UNIT, STATIONARY, Observation
-from uavbs_des.qlearning import N_ACTIONS, QTable, StateSpace, epsilon_at
+from uavbs_des.policy import ACTION_UNIT, STATIONARY
 
 #: Methods that are centralised baselines (``method`` other than ``dqlsi``).
 BASELINES = ("cql", "is", "es")
@@ -266,80 +265,6 @@ def match(uav_xy: np.ndarray, centroids_xy: np.ndarray) -> np.ndarray:
 
 def _pad(xy: np.ndarray) -> np.ndarray:
     return np.column_stack([xy, np.zeros(len(xy))])
-
-
-@dataclass(frozen=True)
-class PositionStates:
-    """CQL's state: the UAV's 3-D position only (x box, y box, altitude level), the boxes of
-    DQLSI's :class:`~uavbs_des.qlearning.StateSpace` without the neighbour distances."""
-
-    space: StateSpace
-
-    def state(self, obs: Observation) -> tuple[int, int, int]:
-        x, y, h = obs.position_m.tolist()
-        sp = self.space
-        nx_ = max(1, math.ceil(sp.width_m / sp.cell_m))
-        ny_ = max(1, math.ceil(sp.height_m / sp.cell_m))
-        ix = min(max(int(x // sp.cell_m), 0), nx_ - 1)
-        iy = min(max(int(y // sp.cell_m), 0), ny_ - 1)
-        band = sp.altitude_max_m - sp.altitude_min_m
-        frac = (h - sp.altitude_min_m) / band if band > 0 else 0.0
-        ih = min(max(int(frac * sp.altitude_levels), 0), sp.altitude_levels - 1)
-        return (ix, iy, ih)
-
-
-class CQLLearner:
-    """The Q-learner of one CQL UAV: epsilon-greedy on a Q table of position states.
-
-    Its reward, computed by the caller, is +1, 0 or -1 as the number of its cluster's devices it
-    serves rose, stayed or fell. Same learning rate, discount and epsilon schedule as DQLSI.
-
-    Args:
-        states: The state discretisation.
-        rng: The learner's own stream (exploration, ties).
-        learning_rate, discount: alpha and gamma of Eq. 7.
-        episodes, schedule, epsilon_start, epsilon_end: See :func:`uavbs_des.qlearning.epsilon_at`.
-    """
-
-    def __init__(
-        self,
-        states: PositionStates,
-        rng: np.random.Generator,
-        learning_rate: float,
-        discount: float,
-        episodes: int,
-        schedule: str,
-        epsilon_start: float,
-        epsilon_end: float,
-    ) -> None:
-        self.states, self.rng = states, rng
-        self.learning_rate, self.discount = learning_rate, discount
-        self.episodes, self.schedule = episodes, schedule
-        self.epsilon_start, self.epsilon_end = epsilon_start, epsilon_end
-        self.q = QTable()
-        self.learning = True
-        self.epsilon = epsilon_start
-
-    def begin_episode(self, episode: int, learning: bool) -> None:
-        self.learning = learning
-        self.epsilon = (
-            epsilon_at(episode, self.episodes, self.schedule, self.epsilon_start, self.epsilon_end) if learning else 0.0
-        )
-
-    def choose(self, obs: Observation) -> int:
-        """Epsilon-greedy action; greedy ties broken at random."""
-        if self.epsilon > 0.0 and self.rng.random() < self.epsilon:
-            return int(self.rng.integers(N_ACTIONS))
-        q = self.q.values(self.states.state(obs))
-        best = np.flatnonzero(q == q.max())
-        return int(best[0]) if len(best) == 1 else int(self.rng.choice(best))
-
-    def update(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
-        """Eq. 7 on the position states; nothing in evaluation episodes."""
-        if not self.learning:
-            return
-        target = reward + self.discount * float(self.q.values(self.states.state(next_obs)).max())
-        self.q.update(self.states.state(obs), action, target, self.learning_rate)
 
 
 def cluster_reward(served_now: int, served_before: int) -> float:

@@ -86,6 +86,7 @@ class StateSpace:
         altitude_levels: Number of altitude bins in the band.
         distance_edges_m: Increasing bin edges (m) of the neighbour distances; a UAV no longer
             flying gets its own bin after the last.
+        neighbours: False for a state of the 3-D position only (CQL's), without the distances.
     """
 
     width_m: float
@@ -95,6 +96,7 @@ class StateSpace:
     altitude_max_m: float
     altitude_levels: int
     distance_edges_m: tuple[float, ...]
+    neighbours: bool = True
 
     def state(self, obs: Observation) -> tuple[int, ...]:
         """The discrete state of an observation."""
@@ -106,6 +108,8 @@ class StateSpace:
         band = self.altitude_max_m - self.altitude_min_m
         frac = (h - self.altitude_min_m) / band if band > 0 else 0.0
         ih = min(max(int(frac * self.altitude_levels), 0), self.altitude_levels - 1)
+        if not self.neighbours:
+            return (ix, iy, ih)
         gone = len(self.distance_edges_m) + 1
         edges = self.distance_edges_m
         dist_bins = [gone if d != d else bisect_right(edges, d) for d in obs.neighbour_distances_m.tolist()]
@@ -114,6 +118,9 @@ class StateSpace:
 
 class DQLSIPolicy:
     """Decentralised Q-learning with local sensory information, for one UAV.
+
+    With a position-only :class:`StateSpace` it is also the Q-learner of a CQL UAV, whose
+    caller supplies the cluster reward.
 
     Epsilon-greedy on its own Q table; ties between equal Q values are broken at random by the
     policy's own stream. Q tables persist across the episodes of a run. In evaluation episodes
