@@ -14,7 +14,7 @@ figure is drawn from those files only: the mean over the evaluation episodes of
 of UAVs flying, and a dashed line at each event of ``events.csv``. Figures go to
 ``docs/figures/disaster_STEM.png``; the headline numbers are printed as a Markdown table.
 
-    python scenarios/disaster/make_figures.py [--episodes N] [--seed S] [--out runs/disaster]
+    python scenarios/disaster/make_figures.py [--episodes N] [--seed S] [--out runs/disaster] [--figures DIR]
 
 Takes about 12 s per run on a 2-core machine (12 runs; two at a time).
 """
@@ -104,6 +104,7 @@ def draw(stem: str, title: str, folders: dict[str, Path], out: Path) -> None:
     ax.legend(loc="lower left", fontsize=7)
     fig.suptitle(title, fontsize=10, y=0.995)
     fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
 
 
@@ -113,6 +114,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=str(ROOT / "runs" / "disaster"))
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--figures", default=str(ROOT / "docs" / "figures"), help="folder of the PNGs")
     a = p.parse_args()
     files = sorted(HERE.glob("*.toml"))
     jobs = [(str(f), v, a.episodes, a.seed, a.out) for f in files for v in VARIANTS]
@@ -126,7 +128,7 @@ def main() -> None:
         runs = {v: Path(folders[3 * k + i]) for i, v in enumerate(VARIANTS)}
         name = variant_scenario(f, "every episode", a.episodes)["name"]
         title = f"{name} (seed {a.seed}): connectivity, mean of the evaluation episodes"
-        draw(f.stem, title, runs, ROOT / "docs" / "figures" / f"disaster_{f.stem}.png")
+        draw(f.stem, title, runs, Path(a.figures) / f"disaster_{f.stem}.png")
         for v, folder in runs.items():
             s = json.loads((folder / "summary.json").read_text())
             deaths = len([d for d in s["deaths"] if d["episode"] >= s["config"]["learning"]["episodes"]])

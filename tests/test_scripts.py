@@ -1,0 +1,46 @@
+"""The scenario scripts that draw the docs' figures run end to end on tiny versions of their
+runs, so they cannot rot (SimPy's habit: examples are executed by the test suite)."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_script(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    proc = subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=600, cwd=cwd)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return proc
+
+
+def test_comm_cost_figures_script_on_a_tiny_sweep(tmp_path: Path):
+    # The study's own sweep file with 2 seeds, 1 learning episode and 15-step episodes.
+    text = (ROOT / "scenarios/studies/comm_cost.toml").read_text()
+    text = text.replace('scenario = "../paper/', f'scenario = "{(ROOT / "scenarios/paper").as_posix()}/')
+    text = re.sub(r"^seeds = \d+", "seeds = 2", text, flags=re.M)
+    text = re.sub(r'^"learning.episodes" = \d+', '"learning.episodes" = 1', text, flags=re.M)
+    text = re.sub(r'^"learning.max_steps" = \d+', '"learning.max_steps" = 15', text, flags=re.M)
+    assert "seeds = 2" in text and '"learning.episodes" = 1' in text
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text(text)
+    figs = tmp_path / "figs"
+    script = ROOT / "scenarios/studies/comm_cost_figures.py"
+    run_script(str(script), "--sweep", str(sweep), "--out", str(tmp_path / "out"), "--figures", str(figs),
+               "--workers", "2", cwd=tmp_path)  # fmt: skip
+    pngs = sorted(p.name for p in figs.glob("*.png"))
+    assert len(pngs) >= 5 and all((figs / p).stat().st_size > 10_000 for p in pngs), pngs
+    assert (tmp_path / "out" / "results.csv").is_file()
+
+
+def test_disaster_figures_script_on_tiny_runs(tmp_path: Path):
+    script = ROOT / "scenarios/disaster/make_figures.py"
+    proc = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0 and "--episodes" in proc.stdout
+    figs = tmp_path / "figs"
+    run_script(str(script), "--episodes", "1", "--out", str(tmp_path / "out"), "--figures", str(figs), cwd=tmp_path)
+    stems = sorted(p.stem for p in (ROOT / "scenarios/disaster").glob("*.toml"))
+    assert sorted(p.name for p in figs.glob("*.png")) == [f"disaster_{s}.png" for s in stems]
