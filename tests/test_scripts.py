@@ -44,3 +44,13 @@ def test_disaster_figures_script_on_tiny_runs(tmp_path: Path):
     run_script(str(script), "--episodes", "1", "--out", str(tmp_path / "out"), "--figures", str(figs), cwd=tmp_path)
     stems = sorted(p.stem for p in (ROOT / "scenarios/disaster").glob("*.toml"))
     assert sorted(p.name for p in figs.glob("*.png")) == [f"disaster_{s}.png" for s in stems]
+
+
+def test_benchmarks_run(tmp_path: Path):
+    # Timings are printed, never asserted (shared machines are noisy); this only keeps the
+    # scripts working.
+    proc = run_script(str(ROOT / "benchmarks/bench_decisions.py"), "--episodes", "1", "--repeat", "1", cwd=tmp_path)
+    assert "agent decisions/s" in proc.stdout and "ratio" in proc.stdout
+    gif = tmp_path / "a.gif"
+    run_script(str(ROOT / "benchmarks/bench_animate.py"), "--frames", "20", "--out", str(gif), cwd=tmp_path)
+    assert gif.stat().st_size > 1000
