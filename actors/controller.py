@@ -46,7 +46,7 @@ import numpy as np
 import simpy
 
 from actors.timing import Late
-from actors.world import state_space
+from actors.world import q_learner, state_space
 from uavbs_des import baselines as B
 from uavbs_des.channel import RadioParams
 from uavbs_des.config import Scenario, ScenarioError
@@ -677,16 +677,7 @@ def make_baseline_policies(scenario: Scenario, seed: int, n_slots: int | None = 
             CQLPolicy(
                 team,
                 j,
-                DQLSIPolicy(
-                    space,
-                    stream(seed, "uav", j, "policy"),
-                    learning_rate=s["learning.learning_rate"],
-                    discount=s["learning.discount"],
-                    episodes=s["learning.episodes"],
-                    schedule=s["learning.epsilon_schedule"],
-                    epsilon_start=s["learning.epsilon_start"],
-                    epsilon_end=s["learning.epsilon_end"],
-                ),
+                q_learner(s, seed, j, space),
             )
             for j in range(n)
         ]

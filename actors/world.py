@@ -26,7 +26,7 @@ from uavbs_des.energy import RotorcraftParams, propulsion_power
 from uavbs_des.events import build_events, uav_slots
 from uavbs_des.placement import place_devices
 from uavbs_des.policy import Policy
-from uavbs_des.qlearning import StateSpace
+from uavbs_des.qlearning import DQLSIPolicy, StateSpace
 from uavbs_des.streams import stream
 
 
@@ -53,6 +53,20 @@ def state_space(s: Scenario, neighbour_distances: bool = True) -> StateSpace:
         altitude_levels=s["learning.altitude_levels"],
         distance_edges_m=tuple(s["learning.distance_edges_m"]),
         neighbours=neighbour_distances,
+    )
+
+
+def q_learner(s: Scenario, seed: int, j: int, space: StateSpace) -> DQLSIPolicy:
+    """The Q-learner of UAV ``j`` (DQLSI's; CQL's with a position-only ``space``), own stream."""
+    return DQLSIPolicy(
+        space,
+        stream(seed, "uav", j, "policy"),
+        learning_rate=s["learning.learning_rate"],
+        discount=s["learning.discount"],
+        episodes=s["learning.episodes"],
+        schedule=s["learning.epsilon_schedule"],
+        epsilon_start=s["learning.epsilon_start"],
+        epsilon_end=s["learning.epsilon_end"],
     )
 
 

@@ -335,12 +335,13 @@ class Scenario:
         return out
 
 
-def _flatten(table: Mapping[str, Any], prefix: str = "") -> Iterable[tuple[str, Any]]:
+def flatten_tables(table: Mapping[str, Any], prefix: str = "") -> Iterable[tuple[str, Any]]:
+    """(dotted key, value) of nested TOML tables; a table the schema knows as a key stays whole."""
     for k, v in table.items():
         dotted = f"{prefix}{k}"
         # A table is a section unless the schema knows the dotted key itself.
         if isinstance(v, dict) and dotted not in SCHEMA:
-            yield from _flatten(v, dotted + ".")
+            yield from flatten_tables(v, dotted + ".")
         else:
             yield dotted, v
 
@@ -403,7 +404,7 @@ def defaults() -> Scenario:
 def from_mapping(table: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     """Validate nested tables (as parsed from TOML) over the defaults."""
     vals = {k: spec.default for k, spec in SCHEMA.items()}
-    for key, value in _flatten(table):
+    for key, value in flatten_tables(table):
         vals[key] = _check_key(source, key, value)
     return _cross_check(Scenario(vals, source))
 

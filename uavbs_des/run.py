@@ -16,13 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from actors.world import World, state_space
+from actors.world import World, q_learner, state_space
 from uavbs_des import __version__
 from uavbs_des.config import Scenario
 from uavbs_des.events import uav_slots
 from uavbs_des.policy import Policy
-from uavbs_des.qlearning import DQLSIPolicy
-from uavbs_des.streams import stream
 
 AGENT_COLUMNS = (
     "episode",
@@ -128,19 +126,7 @@ def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
 
         return make_baseline_policies(s, seed, uav_slots(s))
     space = state_space(s)
-    return [
-        DQLSIPolicy(
-            space,
-            stream(seed, "uav", j, "policy"),
-            learning_rate=s["learning.learning_rate"],
-            discount=s["learning.discount"],
-            episodes=s["learning.episodes"],
-            schedule=s["learning.epsilon_schedule"],
-            epsilon_start=s["learning.epsilon_start"],
-            epsilon_end=s["learning.epsilon_end"],
-        )
-        for j in range(uav_slots(s))
-    ]
+    return [q_learner(s, seed, j, space) for j in range(uav_slots(s))]
 
 
 def run_episode(scenario: Scenario, seed: int, episode: int, policies: list[Policy], learning: bool) -> World:

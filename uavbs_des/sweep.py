@@ -41,7 +41,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from uavbs_des import __version__
-from uavbs_des.config import SCHEMA, Scenario, ScenarioError, load_scenario, read_toml
+from uavbs_des.config import SCHEMA, Scenario, ScenarioError, flatten_tables, load_scenario, read_toml
 from uavbs_des.results import csv_text, json_text, write_atomic
 from uavbs_des.run import RunResult, run
 
@@ -125,15 +125,6 @@ class Sweep:
         return [(p, s) for p in self.points for s in self.seeds]
 
 
-def _flatten(table: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:
-    for k, v in table.items():
-        dotted = f"{prefix}{k}"
-        if isinstance(v, dict) and dotted not in SCHEMA:
-            yield from _flatten(v, dotted + ".")
-        else:
-            yield dotted, v
-
-
 def _message(e: ScenarioError) -> str:
     head = f"{e.source}: {e.key}: " if e.key else f"{e.source}: "
     text = str(e)
@@ -154,7 +145,7 @@ def _table(src: str, raw: dict, key: str, where: str) -> dict[str, Any]:
     value = raw.get(key, {})
     if not isinstance(value, dict):
         raise ScenarioError(src, where.rstrip("."), "must be a table of dotted scenario keys")
-    out = dict(_flatten(value))
+    out = dict(flatten_tables(value))
     for k in out:
         _known_key(src, where, k)
     return out
@@ -195,7 +186,7 @@ def _point_specs(src: str, raw: dict) -> tuple[list[str], list[tuple[str, dict[s
         specs = []
         for i, p in enumerate(pts):
             where = f"points[{i}]."
-            over = dict(_flatten(p))
+            over = dict(flatten_tables(p))
             for k in over:
                 _known_key(src, where, k)
                 if k not in keys:
