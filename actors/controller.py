@@ -18,7 +18,7 @@ A commanded UAV moves toward its target one of the seven actions per decision (s
 baseline flies real steps and pays real energy); before its first command it defers its
 decision with a SimPy event and hovers until a command arrives (or one decision period passes).
 
-The methods (pure parts in :mod:`uavbs_des.baselines`):
+The methods (pure parts in :mod:`uavbs_des.models.baselines`):
 
 * **ES** sweeps, across the *learning* episodes of a run (one battery each), every combination of
   distinct candidate positions of a coarse grid: the UAVs fly to a combination, report their
@@ -59,12 +59,12 @@ import simpy
 
 from actors.timing import Late
 from actors.world import q_learner, state_space
-from uavbs_des import baselines as B
-from uavbs_des.channel import RadioParams
-from uavbs_des.config import Scenario, ScenarioError
-from uavbs_des.policy import STATIONARY, Observation
-from uavbs_des.qlearning import DQLSIPolicy
-from uavbs_des.streams import stream
+from uavbs_des.models import baselines as B
+from uavbs_des.models.channel import RadioParams
+from uavbs_des.models.config import Scenario, ScenarioError
+from uavbs_des.models.policy import STATIONARY, Observation
+from uavbs_des.models.qlearning import DQLSIPolicy
+from uavbs_des.models.streams import stream
 
 if TYPE_CHECKING:
     from actors.uav import AgentRecord
@@ -413,14 +413,14 @@ class CQLCentroidPolicy(CQLPolicy):
     Liu et al.'s movement learner has the UAV's 3-D position and its users' positions as state;
     a table cannot hold the users' positions, so we keep what of them moves the UAV: the
     centroid of its cell, the one of the last command. The state is the UAV's horizontal offset
-    from it (:func:`uavbs_des.baselines.centroid_space`) and its altitude level; the reward of a
+    from it (:func:`uavbs_des.models.baselines.centroid_space`) and its altitude level; the reward of a
     step is +1 / -0.1 / -1 as its cell's path loss (to that same centroid) fell, stayed or rose.
     When a new command moves the centroid, the next state is relative to the new one.
 
     Args:
         team: The run's team.
         index: The UAV's index.
-        learner: Its Q-learner on :func:`~uavbs_des.baselines.centroid_space` (kept across episodes).
+        learner: Its Q-learner on :func:`~uavbs_des.models.baselines.centroid_space` (kept across episodes).
     """
 
     def _reset(self) -> None:
@@ -751,9 +751,9 @@ class MozaffariController(Controller):
     """``is_mozaffari``: Mozaffari et al.'s iterative solution at every scan, then the mobility map.
 
     At each scan (an update time of the paper) with every flying UAV reported, it solves the
-    paper's problem (:func:`uavbs_des.baselines.mozaffari_solve`) from the UAVs' stop locations
+    paper's problem (:func:`uavbs_des.models.baselines.mozaffari_solve`) from the UAVs' stop locations
     (their latest targets; the reported positions before the first), maps the old stop
-    locations to the new ones by least flight (:func:`uavbs_des.baselines.mobility_order`) and commands
+    locations to the new ones by least flight (:func:`uavbs_des.models.baselines.mobility_order`) and commands
     every UAV whose stop location changed. The search ends with the first update's iterations;
     a UAV's goal is the stop location of its latest command.
 

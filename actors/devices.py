@@ -2,8 +2,8 @@
 
 All devices live in shared numpy arrays (leg start position, velocity, start time), so the
 positions of every device at any instant come from one vectorised call
-(:func:`uavbs_des.mobility.positions_at`); no device costs an event per time step. Random-walk
-devices reflect at the border in closed form (:func:`uavbs_des.mobility.reflected_positions`),
+(:func:`uavbs_des.models.mobility.positions_at`); no device costs an event per time step. Random-walk
+devices reflect at the border in closed form (:func:`uavbs_des.models.mobility.reflected_positions`),
 and every batch of them added together shares one process: their legs all last ``leg_s``, so
 they all start new legs at the same instants, each drawing from its own stream as before.
 Random-waypoint devices have legs of their own lengths and a process each.
@@ -16,12 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 import simpy
 
-from uavbs_des import mobility as mob
+from uavbs_des.models import mobility as mob
 
 
 @dataclass(frozen=True)
 class MobilityParams:
-    """Parameters of the device mobility models (see :mod:`uavbs_des.mobility`).
+    """Parameters of the device mobility models (see :mod:`uavbs_des.models.mobility`).
 
     Attributes:
         model: ``random_walk`` or ``random_waypoint``.

@@ -1,6 +1,6 @@
 """The SimPy side of scenario events: a process per event, the world as events see it, UAV slots.
 
-:mod:`uavbs_des.events` holds the event types (pure: parameters and a ``fire`` method); here
+:mod:`uavbs_des.models.event_types` holds the event types (pure: parameters and a ``fire`` method); here
 :class:`EventRunner` starts, for every event that takes part in the episode, a process that
 waits until its instant -- or draws exponential inter-arrival times from the event's own
 stream ``stream(seed, "event", k, episode)`` -- and calls ``fire`` with an
@@ -22,10 +22,10 @@ from actors.battery import Battery
 from actors.broadcast import Impairment, Inbox
 from actors.devices import MobilityParams
 from actors.uav import AgentRecord
-from uavbs_des.config import Scenario
-from uavbs_des.events import Event
-from uavbs_des.policy import Policy
-from uavbs_des.streams import stream
+from uavbs_des.models.config import Scenario
+from uavbs_des.models.event_types import Event
+from uavbs_des.models.policy import Policy
+from uavbs_des.models.streams import stream
 
 if TYPE_CHECKING:
     from actors.world import World
@@ -224,7 +224,7 @@ class EventRunner:
 
     Args:
         world: The episode.
-        events: The scenario's events (:func:`uavbs_des.events.build_events`).
+        events: The scenario's events (:func:`uavbs_des.models.event_types.build_events`).
 
     Attributes:
         rows: One dict per log row, keys :data:`EVENT_COLUMNS`, in firing order.

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from actors.timing import LAST, Late
-from uavbs_des.channel import area_covered_km2, coverage_grid
-from uavbs_des.metrics import connected_fraction, jain_fairness
+from uavbs_des.models.channel import area_covered_km2, coverage_grid
+from uavbs_des.models.metrics import connected_fraction, jain_fairness
 
 if TYPE_CHECKING:
     from actors.world import World

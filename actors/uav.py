@@ -31,8 +31,8 @@ import simpy
 from actors.battery import Battery
 from actors.broadcast import Inbox
 from actors.timing import Late
-from uavbs_des.policy import ACTION_UNIT, STATIONARY, Observation, Policy
-from uavbs_des.reward import comparable_local_totals, dqlsi_reward, flying_scores
+from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
+from uavbs_des.models.reward import comparable_local_totals, dqlsi_reward, flying_scores
 
 if TYPE_CHECKING:
     from actors.world import World

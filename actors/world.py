@@ -20,15 +20,15 @@ from actors.devices import DeviceField, MobilityParams
 from actors.events import EventRunner, UAVSlot
 from actors.monitor import Monitor
 from actors.uav import UAV
-from uavbs_des.channel import RadioParams, associate, connection_scores
-from uavbs_des.config import Scenario
-from uavbs_des.energy import RotorcraftParams, propulsion_power
-from uavbs_des.events import build_events, uav_slots
-from uavbs_des.goal import GoalRule, make_goal
-from uavbs_des.placement import place_devices
-from uavbs_des.policy import Policy
-from uavbs_des.qlearning import DQLSIPolicy, StateSpace
-from uavbs_des.streams import stream, streams
+from uavbs_des.models.channel import RadioParams, associate, connection_scores
+from uavbs_des.models.config import Scenario
+from uavbs_des.models.energy import RotorcraftParams, propulsion_power
+from uavbs_des.models.event_types import build_events, uav_slots
+from uavbs_des.models.goal import GoalRule, make_goal
+from uavbs_des.models.placement import place_devices
+from uavbs_des.models.policy import Policy
+from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.models.streams import stream, streams
 
 
 def radio_params(s: Scenario) -> RadioParams:

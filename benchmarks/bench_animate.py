@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from uavbs_des.animate import record_episode, render
-from uavbs_des.config import load_scenario
+from uavbs_des.models.config import load_scenario
 from uavbs_des.run import make_policies, run_episode
 
 ROOT = Path(__file__).resolve().parents[1]

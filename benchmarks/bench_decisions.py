@@ -94,7 +94,7 @@ def scale_overrides(n_uavs: int, n_devices: int, steps: int, locality_state: boo
 
 
 def _load(overrides: list[str]):
-    from uavbs_des import config
+    from uavbs_des.models import checks, config
 
     key = config.SCHEMA["uavs.count"]
     n = next((int(o.split("=", 1)[1]) for o in overrides if o.startswith("uavs.count=")), 1)
@@ -102,7 +102,7 @@ def _load(overrides: list[str]):
         key.check(n)
     except ValueError:
         # An older tree caps uavs.count (28f14b7: 64): lift the cap to measure it at swarm size.
-        config.SCHEMA["uavs.count"] = config.Key(config.integer(1), key.default, key.unit, key.doc)
+        config.SCHEMA["uavs.count"] = config.Key(checks.integer(1), key.default, key.unit, key.doc)
     # An older tree has no learning.neighbour_state: it runs with its full-neighbour state.
     overrides = [o for o in overrides if o.split("=", 1)[0] in config.SCHEMA]
     return config.load_scenario(str(PAPER), overrides)
@@ -137,13 +137,13 @@ def plain_loop(scenario) -> dict:
     import numpy as np
 
     from actors.world import initial_devices, radio_params, rotor_params, start_positions
-    from uavbs_des.channel import area_covered_km2, associate, connection_scores, coverage_grid
-    from uavbs_des.energy import propulsion_power
-    from uavbs_des.metrics import connected_fraction, jain_fairness
-    from uavbs_des.policy import ACTION_UNIT
-    from uavbs_des.reward import dqlsi_reward
+    from uavbs_des.models.channel import area_covered_km2, associate, connection_scores, coverage_grid
+    from uavbs_des.models.energy import propulsion_power
+    from uavbs_des.models.metrics import connected_fraction, jain_fairness
+    from uavbs_des.models.policy import ACTION_UNIT
+    from uavbs_des.models.reward import dqlsi_reward
+    from uavbs_des.models.streams import stream
     from uavbs_des.run import make_policies
-    from uavbs_des.streams import stream
 
     s, seed = scenario, scenario["seed"]
     radio, rotor = radio_params(s), rotor_params(s)
@@ -220,7 +220,7 @@ def plain_loop(scenario) -> dict:
 def _obs(j, step, xyz, alive, scores):
     import numpy as np
 
-    from uavbs_des.policy import Observation
+    from uavbs_des.models.policy import Observation
 
     d = np.sqrt(((xyz - xyz[j]) ** 2).sum(axis=1))
     d[~alive] = np.nan

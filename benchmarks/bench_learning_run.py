@@ -16,7 +16,7 @@ import time
 
 from bench_decisions import PAPER, scale_overrides
 
-from uavbs_des.config import load_scenario
+from uavbs_des.models.config import load_scenario
 from uavbs_des.run import make_policies, run_episode
 
 

@@ -14,7 +14,7 @@ import argparse
 import time
 from pathlib import Path
 
-from uavbs_des.config import load_scenario
+from uavbs_des.models.config import load_scenario
 from uavbs_des.run import run
 
 PAPER = Path(__file__).resolve().parents[1] / "scenarios/paper/dynamic_even_rw.toml"

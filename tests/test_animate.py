@@ -13,8 +13,8 @@ from actors.recorder import Recorder
 from actors.world import World
 from uavbs_des.animate import Picture, animate_scenario, record_episode, render
 from uavbs_des.cli import main
-from uavbs_des.config import defaults
-from uavbs_des.events import uav_slots
+from uavbs_des.models.config import defaults
+from uavbs_des.models.event_types import uav_slots
 from uavbs_des.run import make_policies, run
 
 EVENTS = [

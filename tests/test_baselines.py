@@ -14,11 +14,11 @@ from hypothesis import strategies as st
 
 from actors.controller import CommandedPolicy, ControlLink, ControlParams, CQLPolicy, team_of
 from actors.world import World, radio_params
-from uavbs_des import baselines as B
 from uavbs_des.cli import main
-from uavbs_des.config import ScenarioError, defaults
-from uavbs_des.policy import ACTIONS, STATIONARY, Observation
-from uavbs_des.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.models import baselines as B
+from uavbs_des.models.config import ScenarioError, defaults
+from uavbs_des.models.policy import ACTIONS, STATIONARY, Observation
+from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
 from uavbs_des.run import make_policies, run
 
 LOWER = np.array([0.0, 0.0, 200.0])

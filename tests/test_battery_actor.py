@@ -15,10 +15,10 @@ import pytest
 from actors.battery import Battery
 from actors.timing import Late
 from actors.world import World
-from uavbs_des.channel import associate
-from uavbs_des.config import defaults
-from uavbs_des.energy import propulsion_power
-from uavbs_des.policy import ACTIONS, STATIONARY
+from uavbs_des.models.channel import associate
+from uavbs_des.models.config import defaults
+from uavbs_des.models.energy import propulsion_power
+from uavbs_des.models.policy import ACTIONS, STATIONARY
 
 RIGHT, LEFT, UP, DOWN = (ACTIONS.index(a) for a in ("right", "left", "up", "down"))
 P_HOVER = float(propulsion_power(0.0))

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from actors.world import World
-from uavbs_des.config import defaults
-from uavbs_des.policy import ACTIONS, STATIONARY
+from uavbs_des.models.config import defaults
+from uavbs_des.models.policy import ACTIONS, STATIONARY
 
 RIGHT, LEFT, UP, DOWN = (ACTIONS.index(a) for a in ("right", "left", "up", "down"))
 SIGMAS = 4.5

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavbs_des.channel import (
+from uavbs_des.models.channel import (
     UNSERVED,
     RadioParams,
     area_covered_km2,
@@ -285,7 +285,7 @@ def _associate_in_one_array(ground: np.ndarray, uavs: np.ndarray, r: RadioParams
 
 @pytest.mark.parametrize("block_pairs", [1, 7, 64, 1 << 16])
 def test_association_in_blocks_is_the_one_array_association_bit_for_bit(monkeypatch, block_pairs):
-    from uavbs_des import channel
+    from uavbs_des.models import channel
 
     monkeypatch.setattr(channel, "BLOCK_PAIRS", block_pairs)
     rng = np.random.default_rng(5)
@@ -306,7 +306,7 @@ def test_association_in_blocks_is_the_one_array_association_bit_for_bit(monkeypa
 
 def test_numbas_pairwise_sum_is_numpys_sum_bit_for_bit():
     pytest.importorskip("numba")
-    from uavbs_des._numba_kernels import _pairwise_sum
+    from uavbs_des.models._numba_kernels import _pairwise_sum
 
     rng = np.random.default_rng(8)
     for n in [*range(1, 140), 255, 256, 257, 1000, 1024, 1031, 4097, 10_000]:
@@ -317,7 +317,7 @@ def test_numbas_pairwise_sum_is_numpys_sum_bit_for_bit():
 
 def test_the_compiled_association_is_the_numpy_one_bit_for_bit(monkeypatch):
     pytest.importorskip("numba")
-    from uavbs_des import channel, kernels
+    from uavbs_des.models import channel, kernels
 
     assert kernels.best_sinr_kernel() is not None
     rng = np.random.default_rng(9)

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from uavbs_des.cli import main
-from uavbs_des.config import SCHEMA
+from uavbs_des.models.config import SCHEMA
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = sorted((ROOT / "scenarios" / "paper").glob("*.toml"))
@@ -190,7 +190,7 @@ def test_nonfinite_defaults_survive_the_json_summary(tmp_path: Path):
 
 
 def test_readme_key_table_is_the_generated_one():
-    from uavbs_des.config import schema_markdown
+    from uavbs_des.models.config import schema_markdown
 
     readme = (ROOT / "README.md").read_text()
     block = readme.split("<!-- keys:begin", 1)[1].split("-->", 1)[1].split("<!-- keys:end -->", 1)[0]

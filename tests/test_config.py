@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from uavbs_des.config import (
+from uavbs_des.models.config import (
     SCHEMA,
     ScenarioError,
     defaults,

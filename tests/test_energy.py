@@ -1,7 +1,7 @@
 """Rotary-wing propulsion power (Zeng, Xu & Zhang 2019, Eq. 12; paper Eqs. 4-6).
 
 Reference numbers are worked independently here from Zeng's Table I primitives, not taken from
-``uavbs_des.constants``.
+``uavbs_des.models.constants``.
 """
 
 import math
@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavbs_des import constants as C
-from uavbs_des.energy import ZENG, RotorcraftParams, flight_energy, propulsion_power
+from uavbs_des.models import constants as C
+from uavbs_des.models.energy import ZENG, RotorcraftParams, flight_energy, propulsion_power
 
 # Zeng et al. 2019, Table I, typed in again on purpose.
 W, RHO, S, A, DELTA, OMEGA, R, K, D0 = 20.0, 1.225, 0.05, 0.503, 0.012, 300.0, 0.4, 0.1, 0.6

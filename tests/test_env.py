@@ -23,8 +23,6 @@ from pettingzoo.test import (
     state_test,
 )
 
-from uavbs_des.channel import associate, coverage_grid
-from uavbs_des.config import ScenarioError, defaults, load_scenario
 from uavbs_des.draw import footprint_raster, frame_of
 from uavbs_des.env import (
     MISSING,
@@ -35,9 +33,11 @@ from uavbs_des.env import (
     parallel_env,
     state_fields,
 )
-from uavbs_des.events import uav_slots
-from uavbs_des.metrics import connected_fraction
-from uavbs_des.policy import ACTIONS, STATIONARY
+from uavbs_des.models.channel import associate, coverage_grid
+from uavbs_des.models.config import ScenarioError, defaults, load_scenario
+from uavbs_des.models.event_types import uav_slots
+from uavbs_des.models.metrics import connected_fraction
+from uavbs_des.models.policy import ACTIONS, STATIONARY
 from uavbs_des.run import AGENT_COLUMNS, EPISODE_COLUMNS, episode_rows, make_policies, run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -256,7 +256,7 @@ def test_start_jitter_aligns_the_first_decisions():
 
 
 def test_a_uav_that_joins_enters_the_agents():
-    events = pytest.importorskip("uavbs_des.events")
+    events = pytest.importorskip("uavbs_des.models.event_types")
     if "uav_join" not in events.BUILT_INS:
         pytest.skip("no uav_join event")
     join = {"type": "uav_join", "at_s": 5.5, "position_m": [500.0, 500.0, 300.0]}

@@ -13,10 +13,10 @@ import pytest
 
 from actors.events import EVENT_COLUMNS, UAVSlot
 from actors.world import World
-from uavbs_des import events as E
 from uavbs_des.cli import main
-from uavbs_des.config import ScenarioError, defaults, from_mapping
-from uavbs_des.policy import STATIONARY
+from uavbs_des.models import event_types as E
+from uavbs_des.models.config import ScenarioError, defaults, from_mapping
+from uavbs_des.models.policy import STATIONARY
 from uavbs_des.run import make_policies, run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,7 +137,7 @@ def test_tables_are_normalised_and_round_trip():
 
 
 def test_the_models_module_imports_neither_simpy_nor_actors():
-    code = "import sys, uavbs_des.events, uavbs_des.config; bad = [m for m in sys.modules if m == 'simpy' or m.startswith('actors')]; assert not bad, bad"  # noqa: E501
+    code = "import sys, uavbs_des.models.event_types, uavbs_des.models.config; bad = [m for m in sys.modules if m == 'simpy' or m.startswith('actors')]; assert not bad, bad"  # noqa: E501
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -463,7 +463,7 @@ def test_disaster_scenarios_validate_and_sample_every_second():
     assert len(files) >= 3
     kinds = set()
     for f in files:
-        s = __import__("uavbs_des.config", fromlist=["load_scenario"]).load_scenario(f)
+        s = __import__("uavbs_des.models.config", fromlist=["load_scenario"]).load_scenario(f)
         assert s["metrics.sample_period_s"] == 1.0 and s["events"]
         kinds |= {e["type"] for e in s["events"]}
         assert (ROOT / "docs" / "figures" / f"disaster_{f.stem}.png").is_file()
@@ -483,7 +483,7 @@ def test_shortened_disaster_runs_log_their_events(stem: str, tmp_path: Path):
     assert main(["run", str(path), "--out", str(tmp_path / "o"), *args]) == 0
     with open(tmp_path / "o" / "events.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    from uavbs_des.config import load_scenario
+    from uavbs_des.models.config import load_scenario
 
     expected = {(e["type"], e["at_s"]) for e in load_scenario(path)["events"]}
     for episode in ("0", "1"):
@@ -493,7 +493,7 @@ def test_shortened_disaster_runs_log_their_events(stem: str, tmp_path: Path):
 def test_disaster_scenarios_are_the_static_setting_plus_events():
     # The hot-spot static layout, flown without a goal so that the events strike a placed network.
     """They say so in their comments; this keeps them so when the paper setting changes."""
-    from uavbs_des.config import load_scenario
+    from uavbs_des.models.config import load_scenario
 
     static = load_scenario(ROOT / "scenarios" / "variants" / "static_hotspots.toml").values
     own = {"name", "metrics.sample_period_s", "events", "learning.goal"}

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from actors.world import World
-from uavbs_des.config import defaults
-from uavbs_des.energy import propulsion_power
-from uavbs_des.goal import AnyOf, Cap, NoGoal, Plateau, make_goal
-from uavbs_des.policy import ACTIONS, STATIONARY, Observation
-from uavbs_des.qlearning import DQLSIPolicy, StateSpace
-from uavbs_des.reward import comparable_local_totals
+from uavbs_des.models.config import defaults
+from uavbs_des.models.energy import propulsion_power
+from uavbs_des.models.goal import AnyOf, Cap, NoGoal, Plateau, make_goal
+from uavbs_des.models.policy import ACTIONS, STATIONARY, Observation
+from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.models.reward import comparable_local_totals
 from uavbs_des.run import run
 
 RIGHT = ACTIONS.index("right")

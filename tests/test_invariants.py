@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from actors.world import World
-from uavbs_des.config import defaults
-from uavbs_des.policy import ACTIONS
+from uavbs_des.models.config import defaults
+from uavbs_des.models.policy import ACTIONS
 
 SETTINGS = settings(
     max_examples=40,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from actors.world import World
-from uavbs_des.config import ScenarioError, defaults
-from uavbs_des.policy import STATIONARY
+from uavbs_des.models.config import ScenarioError, defaults
+from uavbs_des.models.policy import STATIONARY
 
 
 class Hover:

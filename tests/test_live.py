@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from uavbs_des.config import ScenarioError, from_mapping, load_scenario
 from uavbs_des.live import LiveSession, events_toml
+from uavbs_des.models.config import ScenarioError, from_mapping, load_scenario
 from uavbs_des.policy_io import load_into, save_policies
 from uavbs_des.run import make_policies, run
 

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavbs_des.metrics import connected_fraction, jain_fairness
+from uavbs_des.models.metrics import connected_fraction, jain_fairness
 
 
 @pytest.mark.parametrize("n", [1, 2, 4, 7])

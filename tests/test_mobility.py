@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from uavbs_des import mobility as mob
+from uavbs_des.models import mobility as mob
 
 # The chained-legs reference: a straight leg to the border, then the velocity mirrored there.
 # A point this close to the border counts as on it (legs end there up to rounding).

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from uavbs_des.config import defaults
+from uavbs_des.models.config import defaults
 from uavbs_des.reproduce import _eval_samples
 from uavbs_des.run import run
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from uavbs_des.placement import PLACEMENTS, place_devices
+from uavbs_des.models.placement import PLACEMENTS, place_devices
 
 W, H = 1000.0, 600.0
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from uavbs_des.cli import main
-from uavbs_des.config import defaults
+from uavbs_des.models.config import defaults
 from uavbs_des.policy_io import (
     FORMAT_VERSION,
     PolicyFile,
@@ -177,7 +177,7 @@ def test_a_joining_uav_can_start_from_a_saved_agent(tmp_path: Path):
     save_policies(tmp_path / "five.npz", trained5.policies, s5, 1)
     src = tmp_path / "join.toml"
     src.write_text("")  # a file next to the policy, so the relative path resolves against it
-    from uavbs_des.config import load_scenario
+    from uavbs_des.models.config import load_scenario
 
     scen = load_scenario(src).with_overrides(
         {**{k: s5[k] for k in ("devices.static", "learning.max_steps", "learning.episodes")},

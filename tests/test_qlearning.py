@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from uavbs_des.policy import ACTIONS, STATIONARY, Observation
-from uavbs_des.qlearning import EPSILON_SCHEDULES, N_ACTIONS, DQLSIPolicy, QTable, StateSpace, epsilon_at
+from uavbs_des.models.policy import ACTIONS, STATIONARY, Observation
+from uavbs_des.models.qlearning import EPSILON_SCHEDULES, N_ACTIONS, DQLSIPolicy, QTable, StateSpace, epsilon_at
 
 
 def obs(position, distances=(), score=0, neighbour_scores=None) -> Observation:

@@ -172,7 +172,7 @@ def test_full_quick_reproduction(tmp_path: Path):
 
 @pytest.mark.parametrize("method", ["is", "is_mozaffari", "es"])
 def test_skipping_learning_episodes_that_change_nothing_gives_the_full_runs_evaluation(method):
-    from uavbs_des.config import load_scenario
+    from uavbs_des.models.config import load_scenario
     from uavbs_des.run import run
 
     path = R.scenario_dir() / "dynamic_even_rwp.toml"

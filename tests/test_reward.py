@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavbs_des.reward import dqlsi_reward
+from uavbs_des.models.reward import dqlsi_reward
 
 
 def r(score, prev_score, local, prev_local, e, prev_e):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from uavbs_des.streams import seed_sequence, stream
+from uavbs_des.models.streams import seed_sequence, stream
 
 
 def draw(seed, *key, n=8):
@@ -94,7 +94,7 @@ def test_negative_key_raises():
 
 
 def test_streams_of_a_family_are_the_single_streams():
-    from uavbs_des.streams import streams
+    from uavbs_des.models.streams import streams
 
     family = streams(7, ("device",), [0, 5, 2**32 - 1], ("mobility", 3))
     single = [stream(7, "device", i, "mobility", 3) for i in (0, 5, 2**32 - 1)]

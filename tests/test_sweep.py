@@ -19,7 +19,7 @@ import pytest
 
 from uavbs_des import sweep as sw
 from uavbs_des.cli import main
-from uavbs_des.config import SCHEMA, Key, ScenarioError
+from uavbs_des.models.config import SCHEMA, Key, ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = ROOT / "scenarios" / "paper" / "dynamic_even_rw.toml"

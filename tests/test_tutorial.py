@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from uavbs_des import events as E
-from uavbs_des.config import from_mapping
+from uavbs_des.models import event_types as E
+from uavbs_des.models.config import from_mapping
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = re.compile(r"^```(\w+)\n(.*?)^```", re.S | re.M)
@@ -88,8 +88,8 @@ def check_the_claims_of_the_text(ns: dict, folder: Path) -> None:
     import math
 
     from actors.world import rotor_params
-    from uavbs_des.energy import propulsion_power
-    from uavbs_des.qlearning import epsilon_at
+    from uavbs_des.models.energy import propulsion_power
+    from uavbs_des.models.qlearning import epsilon_at
     from uavbs_des.run import run
 
     scenario, result, first_eval = ns["scenario"], ns["result"], ns["first_eval"]

@@ -166,7 +166,7 @@ def test_the_page_plays_takes_interventions_and_shows_what_run_computes(served, 
     from selenium.webdriver.support.ui import WebDriverWait
 
     from actors.world import World
-    from uavbs_des.config import load_scenario
+    from uavbs_des.models.config import load_scenario
     from uavbs_des.run import episode_rows, make_policies, run, run_episode
     from uavbs_des.view import NUMBER_KEYS, format_overall
 

@@ -7,9 +7,9 @@ import pytest
 from conftest import canon
 
 from actors.world import World
-from uavbs_des.channel import associate, connection_scores
-from uavbs_des.config import defaults
-from uavbs_des.policy import ACTIONS, STATIONARY
+from uavbs_des.models.channel import associate, connection_scores
+from uavbs_des.models.config import defaults
+from uavbs_des.models.policy import ACTIONS, STATIONARY
 from uavbs_des.run import AGENT_COLUMNS, EPISODE_COLUMNS, make_policies, run
 
 RIGHT, LEFT, FORWARD = (ACTIONS.index(a) for a in ("right", "left", "forward"))

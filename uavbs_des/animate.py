@@ -39,9 +39,9 @@ from matplotlib.patches import Circle, Rectangle
 
 from actors.recorder import Recorder, Snapshot
 from actors.world import World, radio_params
-from uavbs_des.config import Scenario, ScenarioError
 from uavbs_des.draw import FOOTPRINT_ALPHA, MOBILE_COLOUR, STATIC_COLOUR, footprint_raster, uav_colour
-from uavbs_des.policy import Policy
+from uavbs_des.models.config import Scenario, ScenarioError
+from uavbs_des.models.policy import Policy
 
 EVENT_COLOUR = "#ff7f0e"
 DEATH_COLOUR = "#d62728"

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from uavbs_des import __version__
-from uavbs_des.config import Scenario, ScenarioError, load_scenario
+from uavbs_des.models.config import Scenario, ScenarioError, load_scenario
 from uavbs_des.progress import progress_bar
 
 EXIT_USAGE = 2
@@ -229,7 +229,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     names = shipped.names()
     if not names:
         raise ScenarioError("scenarios", None, "none shipped with this installation")
-    from uavbs_des.config import read_toml
+    from uavbs_des.models.config import read_toml
 
     width = max(map(len, names))
     for name in names:

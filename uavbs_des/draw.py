@@ -32,7 +32,7 @@ from matplotlib.colors import ListedColormap, to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from uavbs_des.channel import RadioParams, sinr
+from uavbs_des.models.channel import RadioParams, sinr
 
 if TYPE_CHECKING:
     from actors.world import World

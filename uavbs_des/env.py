@@ -44,12 +44,12 @@ except ImportError as e:  # pragma: no cover - exercised by a test that hides th
     ) from e
 
 from actors.world import World, goal_rule
-from uavbs_des.config import Scenario, defaults, load_scenario
 from uavbs_des.draw import draw_frame, frame_of, rgb_array
-from uavbs_des.events import Event, build_events, uav_slots
-from uavbs_des.goal import GoalRule, NoGoal
-from uavbs_des.metrics import connected_fraction
-from uavbs_des.policy import ACTION_UNIT, ACTIONS, STATIONARY, Observation
+from uavbs_des.models.config import Scenario, defaults, load_scenario
+from uavbs_des.models.event_types import Event, build_events, uav_slots
+from uavbs_des.models.goal import GoalRule, NoGoal
+from uavbs_des.models.metrics import connected_fraction
+from uavbs_des.models.policy import ACTION_UNIT, ACTIONS, STATIONARY, Observation
 
 #: Value of a missing entry in the observation vector (no neighbour, no score received).
 MISSING = -1.0
@@ -57,7 +57,7 @@ MISSING = -1.0
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class LocalObservation(Observation):
-    """The :class:`~uavbs_des.policy.Observation` the UAV actor built, as found in ``infos``.
+    """The :class:`~uavbs_des.models.policy.Observation` the UAV actor built, as found in ``infos``.
 
     The same fields; only equality differs: arrays compare element-wise with NaN equal to
     NaN, so two infos dicts can be compared (``gymnasium.utils.env_checker.data_equivalence``,
@@ -207,7 +207,7 @@ class UAVBSParallelEnv(ParallelEnv):
     """The UAV-BS placement problem as a PettingZoo parallel environment.
 
     Agents ``uav_0`` ... ``uav_{N-1}``. Actions: ``Discrete(7)``, indices into
-    :data:`uavbs_des.policy.ACTIONS` (up, down, forward, backward, left, right, stationary);
+    :data:`uavbs_des.models.policy.ACTIONS` (up, down, forward, backward, left, right, stationary);
     ``infos[agent]["action_mask"]`` marks the moves that would go nowhere (into an edge of the
     area or a limit of the altitude band). Observations: a float32 ``Box`` of 3N + 2 entries,
     :func:`observation_fields`, with finite bounds. Rewards: Eq. 8 as computed by the UAV
@@ -622,8 +622,8 @@ def parallel_env(
 
     Args:
         scenario: Path of a TOML scenario, a shipped name (``paper/static``), or a loaded
-            :class:`~uavbs_des.config.Scenario`; None: the scenario of all defaults
-            (:func:`uavbs_des.config.defaults`).
+            :class:`~uavbs_des.models.config.Scenario`; None: the scenario of all defaults
+            (:func:`uavbs_des.models.config.defaults`).
         overrides: Dotted keys and typed values, as with ``--set``, e.g. ``{"uavs.battery_j": 5000}``.
         render_mode: None, ``"rgb_array"`` or ``"human"``.
         keep_agents: Fixed-agent mode: every agent stays in ``agents`` all episode.

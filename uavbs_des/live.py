@@ -32,9 +32,9 @@ from simpy.core import StopSimulation
 
 from actors.recorder import Recorder, Snapshot
 from actors.world import World
-from uavbs_des.config import Scenario, ScenarioError
-from uavbs_des.events import CHANNEL_SETTINGS
-from uavbs_des.policy import Policy
+from uavbs_des.models.config import Scenario, ScenarioError
+from uavbs_des.models.event_types import CHANNEL_SETTINGS
+from uavbs_des.models.policy import Policy
 from uavbs_des.run import episode_rows, make_policies, run_episode
 
 

@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from uavbs_des.config import Scenario, ScenarioError
+from uavbs_des.models.config import Scenario, ScenarioError
 
 #: The file whose presence marks a complete run (written last, see results.write_run).
 SUMMARY = "summary.json"

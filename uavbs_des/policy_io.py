@@ -33,9 +33,9 @@ import numpy as np
 
 from uavbs_des import __version__
 from uavbs_des.atomic import write_atomic
-from uavbs_des.config import Scenario, ScenarioError
-from uavbs_des.policy import ACTIONS, Policy
-from uavbs_des.qlearning import QTable
+from uavbs_des.models.config import Scenario, ScenarioError
+from uavbs_des.models.policy import ACTIONS, Policy
+from uavbs_des.models.qlearning import QTable
 
 FORMAT = "uavbs-des policy"
 FORMAT_VERSION = 1
@@ -60,7 +60,7 @@ def space_description(policy: Policy, n_agents: int) -> dict[str, Any]:
     return json.loads(json.dumps(desc))
 
 
-#: Scenario keys behind the fields of :class:`uavbs_des.qlearning.StateSpace`, for messages.
+#: Scenario keys behind the fields of :class:`uavbs_des.models.qlearning.StateSpace`, for messages.
 _FIELD_KEYS = {
     "width_m": "area.width_m",
     "height_m": "area.height_m",
@@ -224,7 +224,7 @@ def apply_join_policies(scenario: Scenario, policies: list[Policy]) -> list[Poli
     Raises:
         PolicyFileError: Naming the scenario and ``events[k].policy``.
     """
-    from uavbs_des.events import build_events
+    from uavbs_des.models.event_types import build_events
 
     for ev in build_events(scenario):
         file = getattr(ev, "policy", None)

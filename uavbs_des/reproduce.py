@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from uavbs_des import __version__
-from uavbs_des.config import ScenarioError, load_scenario
+from uavbs_des.models.config import ScenarioError, load_scenario
 from uavbs_des.results import csv_text, json_text, write_atomic
 
 SETTINGS = ("static", "dynamic_even_rw", "dynamic_even_rwp", "dynamic_uneven_rw", "dynamic_uneven_rwp")
@@ -332,7 +332,7 @@ def snapshot(scenario, seed: int, policies, time_s: float) -> list[tuple]:
         where the best SINR reaches gamma_th, and one ``time`` row whose x_m is the instant (s).
     """
     from actors.world import World
-    from uavbs_des.channel import _best_sinr, coverage_grid
+    from uavbs_des.models.channel import _best_sinr, coverage_grid
 
     episode = scenario["learning.episodes"]
     for p in policies:
@@ -803,7 +803,7 @@ def _check_args(args: Any) -> None:
 def cmd_reproduce(args: Any) -> int:
     """``uavbs-des reproduce``: exit 0 when every file is written, 2 on bad input."""
     from uavbs_des import shipped
-    from uavbs_des.baselines import MissingExtra, need_sklearn
+    from uavbs_des.models.baselines import MissingExtra, need_sklearn
     from uavbs_des.outdir import check_folder
 
     _check_args(args)

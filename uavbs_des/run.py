@@ -18,9 +18,9 @@ import numpy as np
 
 from actors.world import World, q_learner, state_space
 from uavbs_des import __version__
-from uavbs_des.config import Scenario
-from uavbs_des.events import uav_slots
-from uavbs_des.policy import Policy
+from uavbs_des.models.config import Scenario
+from uavbs_des.models.event_types import uav_slots
+from uavbs_des.models.policy import Policy
 
 AGENT_COLUMNS = (
     "episode",

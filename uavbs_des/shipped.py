@@ -12,7 +12,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from uavbs_des.config import ScenarioError
+from uavbs_des.models.config import ScenarioError
 
 SUFFIX = ".toml"
 

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from uavbs_des import __version__, shipped
-from uavbs_des.config import SCHEMA, Scenario, ScenarioError, flatten_tables, load_scenario, read_toml
+from uavbs_des.models.config import SCHEMA, Scenario, ScenarioError, flatten_tables, load_scenario, read_toml
 from uavbs_des.results import csv_text, json_text, write_atomic
 from uavbs_des.run import RunResult, run
 

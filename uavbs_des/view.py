@@ -37,8 +37,8 @@ from matplotlib.figure import Figure
 
 from uavbs_des.animate import Picture
 from uavbs_des.atomic import write_atomic
-from uavbs_des.config import ScenarioError, load_scenario
 from uavbs_des.live import LiveSession, events_toml
+from uavbs_des.models.config import ScenarioError, load_scenario
 
 #: Environment variable holding the page's settings (JSON of :class:`ViewConfig`).
 CONFIG_ENV = "UAVBS_DES_VIEW"

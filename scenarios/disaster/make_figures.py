@@ -45,7 +45,7 @@ LEGEND = {
 
 
 def variant_scenario(path: Path, variant: str, episodes: int | None):
-    from uavbs_des.config import load_scenario
+    from uavbs_des.models.config import load_scenario
 
     s = load_scenario(path, [] if episodes is None else [f"learning.episodes={episodes}"])
     if variant == "evaluation only":

@@ -44,10 +44,10 @@ from typing import Any
 import numpy as np
 import supersuit as ss
 
-from uavbs_des.config import Scenario, ScenarioError, load_scenario
 from uavbs_des.env import parallel_env
+from uavbs_des.models.config import Scenario, ScenarioError, load_scenario
+from uavbs_des.models.streams import stream
 from uavbs_des.run import episode_rows
-from uavbs_des.streams import stream
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = ROOT / "scenarios" / "paper" / "static.toml"

@@ -35,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from uavbs_des.config import Scenario, ScenarioError, load_scenario
 from uavbs_des.env import MISSING, UAVBSParallelEnv, parallel_env
-from uavbs_des.qlearning import N_ACTIONS, epsilon_at
+from uavbs_des.models.config import Scenario, ScenarioError, load_scenario
+from uavbs_des.models.qlearning import N_ACTIONS, epsilon_at
+from uavbs_des.models.streams import stream
 from uavbs_des.results import csv_text, write_atomic
 from uavbs_des.run import episode_rows, run
-from uavbs_des.streams import stream
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = ROOT / "scenarios" / "paper" / "static.toml"

@@ -16,13 +16,13 @@ import os
 
 @functools.cache
 def best_sinr_kernel():
-    """The compiled kernel of :func:`uavbs_des.channel._best_sinr` for alpha = 2
-    (:func:`uavbs_des._numba_kernels.best_sinr_free_space`), or None without numba (or when
+    """The compiled kernel of :func:`uavbs_des.models.channel._best_sinr` for alpha = 2
+    (:func:`uavbs_des.models._numba_kernels.best_sinr_free_space`), or None without numba (or when
     disabled). Imported and compiled once per process, at its first use."""
     if os.environ.get("UAVBS_DES_NUMBA", "1") == "0":
         return None
     try:
-        from uavbs_des._numba_kernels import best_sinr_free_space
+        from uavbs_des.models._numba_kernels import best_sinr_free_space
     except ImportError:  # no numba: the numpy code runs instead
         return None
     return best_sinr_free_space

@@ -16,12 +16,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from uavbs_des import constants as C
-from uavbs_des.goal import GOALS
-from uavbs_des.placement import PLACEMENTS
-from uavbs_des.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
+from uavbs_des.models import constants as C
+from uavbs_des.models.checks import SubkeyError, boolean, choice, integer, number, numbers, points3, text
+from uavbs_des.models.event_types import check_events, cross_check
+from uavbs_des.models.goal import GOALS
+from uavbs_des.models.placement import PLACEMENTS
+from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
 
-#: DQLSI, the paper's three baselines, and the cited papers' own IS and CQL (uavbs_des.baselines)
+#: DQLSI, the paper's three baselines, and the cited papers' own IS and CQL (uavbs_des.models.baselines)
 METHODS = ("dqlsi", "cql", "is", "es", "is_mozaffari", "cql_centroid")
 MOBILITY_MODELS = ("random_walk", "random_waypoint")
 LOSS_MODELS = ("iid", "gilbert_elliott")
@@ -35,106 +37,7 @@ class ScenarioError(ValueError):
         super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
 
 
-class SubkeyError(ValueError):
-    """A checker's error about one part of a structured value (``[1].uav`` of ``events``)."""
-
-    def __init__(self, subkey: str, message: str) -> None:
-        self.subkey, self.message = subkey, message
-        super().__init__(f"{subkey}: {message}")
-
-
-# --- value checkers: each returns the normalised value or raises ValueError(allowed) ---------
-
-
-def _num(kind: type, lo: float | None, hi: float | None, lo_open: bool, hi_open: bool):
-    def describe() -> str:
-        name = "an integer" if kind is int else "a number"
-        parts = []
-        if lo is not None:
-            parts.append(f"{'>' if lo_open else '>='} {lo:g}")
-        if hi is not None:
-            parts.append(f"{'<' if hi_open else '<='} {hi:g}")
-        return f"{name} {' and '.join(parts)}".strip()
-
-    def check(v: Any) -> Any:
-        ok_type = isinstance(v, int) if kind is int else isinstance(v, (int, float))
-        if isinstance(v, bool) or not ok_type:
-            raise ValueError(describe())
-        if kind is float:
-            v = float(v)
-            if math.isnan(v):
-                raise ValueError(describe())
-        if lo is not None and (v <= lo if lo_open else v < lo):
-            raise ValueError(describe())
-        if hi is not None and (v >= hi if hi_open else v > hi):
-            raise ValueError(describe())
-        return v
-
-    check.describe = describe  # type: ignore[attr-defined]
-    return check
-
-
-def integer(lo: int | None = None, hi: int | None = None):
-    return _num(int, lo, hi, False, False)
-
-
-def number(lo: float | None = None, hi: float | None = None, lo_open=False, hi_open=False):
-    return _num(float, lo, hi, lo_open, hi_open)
-
-
-def choice(*allowed: str):
-    def check(v: Any) -> str:
-        if not isinstance(v, str) or v not in allowed:
-            raise ValueError(f"one of {', '.join(repr(a) for a in allowed)}")
-        return v
-
-    return check
-
-
-def text(v: Any) -> str:
-    if not isinstance(v, str):
-        raise ValueError("a string")
-    return v
-
-
-def boolean(v: Any) -> bool:
-    if not isinstance(v, bool):
-        raise ValueError("true or false")
-    return v
-
-
-def numbers(length: int | None = None, lo: float | None = None, increasing: bool = False):
-    item = number(lo)
-
-    def check(v: Any) -> list[float]:
-        what = f"a list of {length if length else 'any number of'} numbers" + (f" >= {lo:g}" if lo is not None else "")
-        if increasing:
-            what += ", increasing"
-        if not isinstance(v, list) or (length is not None and len(v) != length):
-            raise ValueError(what)
-        try:
-            out = [item(x) for x in v]
-        except ValueError:
-            raise ValueError(what) from None
-        if increasing and any(b <= a for a, b in zip(out, out[1:], strict=False)):
-            raise ValueError(what)
-        return out
-
-    return check
-
-
-def points3(v: Any) -> list[list[float]]:
-    what = "a list of [x_m, y_m, h_m] triples of numbers"
-    if not isinstance(v, list):
-        raise ValueError(what)
-    try:
-        return [numbers(3)(p) for p in v]
-    except ValueError:
-        raise ValueError(what) from None
-
-
 def _events(v: Any) -> list[dict[str, Any]]:
-    from uavbs_des.events import check_events  # not at the top: events.py imports this module
 
     return check_events(v)
 
@@ -421,8 +324,6 @@ def _cross_check(s: Scenario) -> Scenario:
                 f"position {i} {[x, y, z]} lies outside the area or altitude band",
             )
     if v.get("events"):
-        from uavbs_des.events import cross_check
-
         try:
             cross_check(v)
         except SubkeyError as e:

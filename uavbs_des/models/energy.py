@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from uavbs_des import constants as C
+from uavbs_des.models import constants as C
 
 
 @dataclass(frozen=True)

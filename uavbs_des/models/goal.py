@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-from uavbs_des.policy import Observation
+from uavbs_des.models.policy import Observation
 
 #: The scenario's ``learning.goal`` choices.
 GOALS = ("none", "cap", "plateau", "cap_or_plateau")

@@ -40,9 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavbs_des.channel import RadioParams, associate, received_power
-from uavbs_des.policy import ACTION_UNIT, STATIONARY
-from uavbs_des.qlearning import StateSpace
+from uavbs_des.models.channel import RadioParams, associate, received_power
+from uavbs_des.models.policy import ACTION_UNIT, STATIONARY
+from uavbs_des.models.qlearning import StateSpace
 
 #: Methods that are centralised baselines (``method`` other than ``dqlsi``).
 BASELINES = ("cql", "is", "es", "is_mozaffari", "cql_centroid")
@@ -93,7 +93,7 @@ def step_toward(
             actor does.
 
     Returns:
-        Index into :data:`uavbs_des.policy.ACTIONS`; ``stationary`` when no move brings the UAV
+        Index into :data:`uavbs_des.models.policy.ACTIONS`; ``stationary`` when no move brings the UAV
         closer (it is within half a step of the target on every axis): it has arrived. Ties go
         to the first action in the order of the actions.
     """

@@ -3,7 +3,7 @@
 The UAV actor (``actors.uav``) builds an :class:`Observation` at each decision, asks its
 policy for one of the seven :data:`ACTIONS`, flies it, computes the reward, asks the policy
 whether it has reached its goal (:meth:`Policy.goal_reached`) and hands the transition back
-with :meth:`Policy.learn`. DQLSI (:mod:`uavbs_des.qlearning`) is one policy;
+with :meth:`Policy.learn`. DQLSI (:mod:`uavbs_des.models.qlearning`) is one policy;
 the baselines and external learners (through the PettingZoo environment) plug in the same way.
 """
 

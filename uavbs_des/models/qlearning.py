@@ -9,8 +9,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from uavbs_des.goal import GoalRule, NoGoal
-from uavbs_des.policy import ACTIONS, Observation
+from uavbs_des.models.goal import GoalRule, NoGoal
+from uavbs_des.models.policy import ACTIONS, Observation
 
 N_ACTIONS = len(ACTIONS)
 EPSILON_SCHEDULES = ("authors", "constant", "linear")
@@ -224,7 +224,7 @@ class DQLSIPolicy:
         discount: gamma of Eq. 7.
         episodes: Learning episodes of the run (for the epsilon schedule).
         schedule, epsilon_start, epsilon_end: See :func:`epsilon_at`.
-        goal: When the agent has reached its goal (:mod:`uavbs_des.goal`); never by default.
+        goal: When the agent has reached its goal (:mod:`uavbs_des.models.goal`); never by default.
     """
 
     def __init__(

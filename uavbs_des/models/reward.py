@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uavbs_des.policy import Observation
+from uavbs_des.models.policy import Observation
 
 
 def dqlsi_reward(

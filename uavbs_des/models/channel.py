@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uavbs_des import kernels
+from uavbs_des.models import kernels
 
 UNSERVED = -1
 
@@ -124,7 +124,7 @@ def _best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -
     about :data:`BLOCK_PAIRS` point-UAV pairs; every point's row is computed as it would be
     in one (M, N) array, so the result does not depend on the block size. With numba (the
     ``fast`` extra), alpha = 2 and at least :data:`KERNEL_PAIRS` pairs, a compiled kernel
-    gives the same bits (:mod:`uavbs_des.kernels`).
+    gives the same bits (:mod:`uavbs_des.models.kernels`).
     """
     m, n = len(ground_xy), len(uav_xyz)
     best = np.empty(m, dtype=np.int64)

@@ -43,10 +43,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from uavbs_des.config import SubkeyError, choice, integer, number, numbers, text
+from uavbs_des.models.checks import SubkeyError, choice, integer, number, numbers, text
 
 #: Entry-point group through which installed packages can provide event types.
-ENTRY_POINT_GROUP = "uavbs_des.events"
+ENTRY_POINT_GROUP = "uavbs_des.models.event_types"
 PHASES = ("all", "learn", "eval")
 SURGE_MOBILITY = ("static", "random_walk", "random_waypoint")
 
@@ -66,7 +66,7 @@ class Param:
 
     Attributes:
         check: Checker returning the normalised value or raising ``ValueError(allowed)`` (the
-            checkers of :mod:`uavbs_des.config`: ``integer(0)``, ``number(0, 1)``, ...).
+            checkers of :mod:`uavbs_des.models.checks`: ``integer(0)``, ``number(0, 1)``, ...).
         default: Its value when absent; :data:`REQUIRED` if it must be given; None if it is
             optional without a value (the event then decides, e.g. a random UAV).
         unit: Unit, for the docs.
@@ -194,7 +194,7 @@ def register_event(name: str, replace: bool = False) -> Callable[[type[Event]], 
 
     def deco(cls: type[Event]) -> type[Event]:
         if not (isinstance(cls, type) and issubclass(cls, Event)):
-            raise TypeError(f"event type {name!r} must be a subclass of uavbs_des.events.Event")
+            raise TypeError(f"event type {name!r} must be a subclass of uavbs_des.models.event_types.Event")
         if not name.isidentifier():
             raise ValueError(f"event type name {name!r} must be an identifier")
         old = REGISTRY.get(name)
@@ -288,7 +288,7 @@ def check_events(value: Any) -> list[dict[str, Any]]:
 
 
 def _values(scenario: Any) -> Mapping[str, Any]:
-    """Dotted key -> value of a :class:`uavbs_des.config.Scenario` or of a plain mapping."""
+    """Dotted key -> value of a :class:`uavbs_des.models.config.Scenario` or of a plain mapping."""
     return scenario if isinstance(scenario, Mapping) else scenario.values
 
 
@@ -296,7 +296,7 @@ def build_events(scenario: Any) -> list[Event]:
     """The event objects of a scenario, with their UAV slots assigned.
 
     Args:
-        scenario: A :class:`uavbs_des.config.Scenario`, or its values (dotted key -> value).
+        scenario: A :class:`uavbs_des.models.config.Scenario`, or its values (dotted key -> value).
 
     Slots ``uavs.count``, ``uavs.count + 1``, ... go to the events that need them, in order.
     """
