@@ -61,7 +61,7 @@ from actors.timing import Late
 from actors.world import q_learner, state_space
 from uavbs_des.models import baselines as B
 from uavbs_des.models.channel import RadioParams
-from uavbs_des.models.config import Scenario, ScenarioError
+from uavbs_des.models.config import Scenario
 from uavbs_des.models.policy import STATIONARY, Observation
 from uavbs_des.models.qlearning import DQLSIPolicy
 from uavbs_des.models.streams import stream
@@ -199,12 +199,14 @@ class Team:
         scenario: The validated scenario.
         seed: The run seed.
         n_slots: Number of UAV slots (one policy each).
+        controller: The controller class of the method; a new one joins each episode.
     """
 
-    def __init__(self, scenario: Scenario, seed: int, n_slots: int) -> None:
+    def __init__(self, scenario: Scenario, seed: int, n_slots: int, controller: type[Controller]) -> None:
         s = scenario
         self.scenario, self.seed, self.method = s, seed, s["method"]
         self.n_slots = n_slots
+        self.controller_type = controller
         self.params = control_params(s)
         #: Whether UAVs hold at their goals (``learning.goal`` is not "none").
         self.goals = s["learning.goal"] != "none"
@@ -218,13 +220,8 @@ class Team:
         self.episode = -1
         self.learning = True
         self.controllers: list[Controller] = []
-        self.es: ESState | None = None
-        if self.method == "es":
-            cand = B.es_candidates(
-                s["area.width_m"], s["area.height_m"], s["baselines.es_grid"], s["uavs.altitude_min_m"]
-            )
-            combos = B.es_combinations(len(cand), s["uavs.count"])
-            self.es = ESState(cand, combos, np.zeros(len(combos), bool), np.full(len(combos), -1, np.int64))
+        #: What the controllers keep across the episodes of the run (ES's sweep; None for the others).
+        self.es: ESState | None = controller.run_state(s)
 
     def begin_episode(self, episode: int, learning: bool) -> None:
         self.episode, self.learning = episode, learning
@@ -237,7 +234,7 @@ class Team:
         """Start this episode's controller in ``world`` (once, whichever policy asks first)."""
         if self.world is not world:
             self.world = world
-            self.controller = _CONTROLLERS[self.method](world, self)
+            self.controller = self.controller_type(world, self)
             self.controllers.append(self.controller)
         assert self.controller is not None
         return self.controller
@@ -460,6 +457,16 @@ class Controller:
 
     scans = True
 
+    @classmethod
+    def run_state(cls, scenario: Scenario) -> Any:
+        """What this method's controllers keep across the episodes of a run (None: nothing)."""
+        return None
+
+    @classmethod
+    def policies(cls, team: Team) -> list[CommandedPolicy]:
+        """The UAV policies this controller commands, one per slot of the team."""
+        return [CommandedPolicy(team, j) for j in range(team.n_slots)]
+
     def __init__(self, world: World, team: Team) -> None:
         self.world, self.team, self.env = world, team, world.env
         self.p = team.params
@@ -555,6 +562,14 @@ class ESController(Controller):
     """Exhaustive search: sweep the combinations in learning episodes, hold the best otherwise."""
 
     scans = False
+
+    @classmethod
+    def run_state(cls, scenario: Scenario) -> ESState:
+        """The sweep, which goes on across the learning episodes."""
+        s = scenario
+        cand = B.es_candidates(s["area.width_m"], s["area.height_m"], s["baselines.es_grid"], s["uavs.altitude_min_m"])
+        combos = B.es_combinations(len(cand), s["uavs.count"])
+        return ESState(cand, combos, np.zeros(len(combos), bool), np.full(len(combos), -1, np.int64))
 
     def __init__(self, world: World, team: Team) -> None:
         super().__init__(world, team)
@@ -691,6 +706,13 @@ class ISController(Controller):
 class CQLController(Controller):
     """CQL: k-means clusters at every scan, one per live UAV, sent to the UAVs."""
 
+    @classmethod
+    def policies(cls, team: Team) -> list[CommandedPolicy]:
+        """Each UAV's own Q-learner, its state its 3-D position (no neighbour distances)."""
+        s = team.scenario
+        space = state_space(s, neighbour_distances=False)
+        return [CQLPolicy(team, j, q_learner(s, team.seed, j, space)) for j in range(team.n_slots)]
+
     def __init__(self, world: World, team: Team) -> None:
         super().__init__(world, team)
         self.pending: tuple[np.ndarray, float] | None = None
@@ -742,6 +764,15 @@ class CQLController(Controller):
 
 class CQLCentroidController(CQLController):
     """``cql_centroid``: CQL's controller with the GA-K-means cells of Liu et al."""
+
+    @classmethod
+    def policies(cls, team: Team) -> list[CommandedPolicy]:
+        """Each UAV's own Q-learner, its state its position relative to its cell's centroid."""
+        s = team.scenario
+        space = B.centroid_space(
+            s["uavs.step_m"], s["uavs.altitude_min_m"], s["uavs.altitude_max_m"], s["learning.altitude_levels"]
+        )
+        return [CQLCentroidPolicy(team, j, q_learner(s, team.seed, j, space)) for j in range(team.n_slots)]
 
     def partition(self, xy: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         return B.ga_kmeans(xy, k, self.rng)
@@ -813,69 +844,22 @@ class MozaffariController(Controller):
         }
 
 
-_CONTROLLERS: dict[str, type[Controller]] = {
-    "es": ESController,
-    "is": ISController,
-    "cql": CQLController,
-    "is_mozaffari": MozaffariController,
-    "cql_centroid": CQLCentroidController,
-}
-
-
 # --- the factory --------------------------------------------------------------------------
 
 
-def make_baseline_policies(scenario: Scenario, seed: int, n_slots: int | None = None) -> list[CommandedPolicy]:
-    """The UAV policies of the scenario's baseline (``method`` cql, is, es, is_mozaffari or
-    cql_centroid), sharing a team.
+def team_policies(scenario: Scenario, seed: int, n_slots: int, controller: type[Controller]) -> list[CommandedPolicy]:
+    """The UAV policies of a baseline, sharing a team whose episodes each get a ``controller``.
+
+    The method (``uavbs_des.methods``) chooses the controller and checks that the scenario fits.
 
     Args:
         scenario: The validated scenario.
         seed: The run seed.
-        n_slots: UAV slots (default ``uavs.count``).
-
-    Raises:
-        ScenarioError: The method needs an extra that is not installed, or the scenario does
-            not fit it.
+        n_slots: UAV slots (``uavs.count`` plus the joins).
+        controller: The method's controller class.
     """
-    s = scenario
-    method = s["method"]
-    n = s["uavs.count"] if n_slots is None else n_slots
-    if method not in _CONTROLLERS:
-        raise ScenarioError(s.source, "method", f"{method!r} is not a baseline")
-    if method == "cql":
-        try:
-            B.need_sklearn()
-        except B.MissingExtra as e:
-            raise ScenarioError(s.source, "method", f"cql {e}") from None
-    if method == "is_mozaffari":
-        try:
-            B.need_scipy()
-        except B.MissingExtra as e:
-            raise ScenarioError(s.source, "method", f"is_mozaffari {e}") from None
-    if method == "es":
-        if n != s["uavs.count"]:
-            raise ScenarioError(s.source, "method", "es sweeps a fixed fleet: uav_join events are not supported")
-        if s["uavs.count"] > s["baselines.es_grid"] ** 2:
-            raise ScenarioError(s.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
-    team = Team(s, seed, n)
-    if method == "cql":
-        space = state_space(s, neighbour_distances=False)
-        team.policies = [
-            CQLPolicy(
-                team,
-                j,
-                q_learner(s, seed, j, space),
-            )
-            for j in range(n)
-        ]
-    elif method == "cql_centroid":
-        space = B.centroid_space(
-            s["uavs.step_m"], s["uavs.altitude_min_m"], s["uavs.altitude_max_m"], s["learning.altitude_levels"]
-        )
-        team.policies = [CQLCentroidPolicy(team, j, q_learner(s, seed, j, space)) for j in range(n)]
-    else:
-        team.policies = [CommandedPolicy(team, j) for j in range(n)]
+    team = Team(scenario, seed, n_slots, controller)
+    team.policies = controller.policies(team)
     return team.policies
 
 
@@ -897,6 +881,6 @@ __all__ = [
     "Report",
     "Team",
     "control_params",
-    "make_baseline_policies",
+    "team_policies",
     "team_of",
 ]

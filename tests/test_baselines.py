@@ -194,8 +194,10 @@ def test_method_dispatch_and_errors():
     assert all(isinstance(p, CQLPolicy) for p in make_policies(small("cql"), 1))
     pols = make_policies(small("is"), 1)
     assert team_of(pols) is pols[0].team and len({id(p.team) for p in pols}) == 1
+    with pytest.raises(ScenarioError, match="method: unknown method 'random': one of 'dqlsi', 'cql'"):
+        make_policies(defaults().with_overrides({"method": "random"}), 1)
     with pytest.raises(ScenarioError, match="method"):
-        defaults().with_overrides({"method": "random"})
+        defaults().with_overrides({"method": "not a name"})
     with pytest.raises(ScenarioError, match="es_grid"):
         make_policies(small("es", **{"baselines.es_grid": 1}), 1)
 

@@ -298,7 +298,7 @@ def test_association_in_blocks_is_the_one_array_association_bit_for_bit(monkeypa
         expected = _associate_in_one_array(ground, uavs, r)
         assert (connection_scores(expected, 37) == cap).any()  # the cap binds
         assert np.array_equal(associate(ground, uavs, r), expected)
-        _, g_blocks = channel._best_sinr(ground, uavs, r)
+        _, g_blocks = channel.best_sinr(ground, uavs, r)
         rx = received_power(ground, uavs, r)
         strongest = rx.max(axis=1)
         assert np.array_equal(g_blocks, strongest / (rx.sum(axis=1) - strongest + r.noise_w))
@@ -331,9 +331,9 @@ def test_the_compiled_association_is_the_numpy_one_bit_for_bit(monkeypatch):
         if trial % 3 == 0:
             uavs[n // 2 :] = uavs[0]  # equal signals: the first strongest wins in both
         monkeypatch.setattr(channel, "KERNEL_PAIRS", 1 << 62)
-        numpy_best, numpy_g = channel._best_sinr(ground, uavs, r)
+        numpy_best, numpy_g = channel.best_sinr(ground, uavs, r)
         numpy_serving = associate(ground, uavs, r)
         monkeypatch.setattr(channel, "KERNEL_PAIRS", 0)
-        best, g = channel._best_sinr(ground, uavs, r)
+        best, g = channel.best_sinr(ground, uavs, r)
         assert np.array_equal(best, numpy_best) and np.array_equal(g, numpy_g)
         assert np.array_equal(associate(ground, uavs, r), numpy_serving)

@@ -14,7 +14,7 @@ import sysconfig
 import zipfile
 from pathlib import Path
 
-from uavbs_des import reproduce as R
+from uavbs_des import paper as P
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,7 +55,7 @@ def test_the_wheel_installs_and_reproduces_from_an_unrelated_folder(tmp_path: Pa
     assert "paper/static " in listed and "disaster/crowd " in listed and str(site) in listed
     tiny = ["--runs", "1", "--episodes", "1", "--set", "learning.max_steps=5", "--workers", "0", "--quiet"]
     run(exe, "reproduce", "--quick", *tiny, "--out", "X", cwd=elsewhere)
-    assert (elsewhere / "X" / "results.csv").read_text().count("\n") == 1 + len(R.METHODS) * len(R.SETTINGS)
+    assert (elsewhere / "X" / "results.csv").read_text().count("\n") == 1 + len(P.METHODS) * len(P.SETTINGS)
     assert (elsewhere / "X" / "figures" / "fig3_static.png").is_file()
     out = run(exe, "run", "paper/static", "--episodes", "1", "--set", "learning.max_steps=5", cwd=elsewhere).stdout
     assert out.startswith("static seed 0: ") and "time mean from take-off" in out

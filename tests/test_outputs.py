@@ -291,7 +291,7 @@ def test_a_sweep_takes_a_shipped_base_scenario_by_name(tmp_path: Path, capsys):
 
 def test_reproduce_takes_a_shipped_folder_by_name(tmp_path: Path, monkeypatch, capsys):
     seen = []
-    monkeypatch.setattr(R, "reproduce", lambda out, plan, workers, folder, progress: seen.append(folder))
+    monkeypatch.setattr(R, "reproduce", lambda out, plan, workers, folder, progress, **kw: seen.append(folder))
     monkeypatch.chdir(tmp_path)  # no folder "paper" here
     args = ["reproduce", "--quick", "--out", "o", "--scenarios", "paper", "--quiet"]
     assert main(args) == 0

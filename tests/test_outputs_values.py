@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from uavbs_des.models.config import defaults
-from uavbs_des.reproduce import _eval_samples
+from uavbs_des.reproduce_tasks import eval_samples
 from uavbs_des.run import run
 
 
@@ -61,9 +61,9 @@ def test_steady_is_the_second_half_of_each_evaluation_episode():
 
     # Episode 5 lasts 30 s: samples at 20 and 30 s (mean 0.9); episode 6 lasts 60 s: none past
     # 30 s but 50 s (0.5). The steady figure is the mean of the two episodes' means.
-    assert _eval_samples(R, {5, 6}, {5: 30.0, 6: 60.0}) == (0.9 + 0.5) / 2
+    assert eval_samples(R, {5, 6}, {5: 30.0, 6: 60.0}) == (0.9 + 0.5) / 2
     # The whole episode would give (0.5 + 0.3) / 2 = 0.4 instead.
-    assert _eval_samples(R, {5, 6}, {5: 30.0, 6: 60.0}) != 0.4
+    assert eval_samples(R, {5, 6}, {5: 30.0, 6: 60.0}) != 0.4
 
 
 def test_each_episode_draws_its_own_channel_losses():

@@ -9,12 +9,17 @@ from __future__ import annotations
 import csv
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
+from uavbs_des import paper as P
 from uavbs_des import reproduce as R
+from uavbs_des import reproduce_report as RR
+from uavbs_des import reproduce_tasks as RT
 from uavbs_des.cli import main
+from uavbs_des.methods import method_of
 
 TINY = R.Plan(
     runs=2,
@@ -47,7 +52,7 @@ def test_run_seeds_come_from_one_master_seed():
 
 def test_confidence_interval_is_students_t():
     rows = [{"method": "es", "setting": "static", "x": v} for v in (1.0, 2.0, 3.0, 4.0)]
-    m, half, n = R.summarise(rows, "x")[("es", "static")]
+    m, half, n = RR.summarise(rows, "x")[("es", "static")]
     assert (m, n) == (2.5, 4)
     assert half == pytest.approx(3.182446 * math.sqrt(5 / 3) / 2, rel=1e-5)
 
@@ -65,7 +70,7 @@ def test_every_file_is_written_and_complete(tiny: Path):
     rows = read_csv(tiny / "results.csv")
     assert tuple(rows[0]) == R.RESULT_COLUMNS
     assert [(r["method"], r["setting"], r["run"]) for r in rows] == [
-        (m, s, str(r)) for m in R.METHODS for s in TINY.settings for r in range(TINY.runs)
+        (m, s, str(r)) for m in P.METHODS for s in TINY.settings for r in range(TINY.runs)
     ]
     seeds = R.run_seeds(0, 2)
     for r in rows:
@@ -79,15 +84,16 @@ def test_every_file_is_written_and_complete(tiny: Path):
     assert table.count("| 62 |") == 2 and table.count("| 89 |") == 2 + 1  # IS, CQL in S; DQLSI in D
     assert "| CQL (Liu) > " not in table and "| DQLSI > IS (Mozaffari) | 2 |" in table
     main_table = table.split("## The paper's shape")[0]
-    assert main_table.count("\n| ") == 1 + len(R.METHODS) * len(TINY.settings)  # header + one row per cell
+    assert main_table.count("\n| ") == 1 + len(P.METHODS) * len(TINY.settings)  # header + one row per cell
     assert "| static | " in table.split("## The paper's shape")[1]
     agents = read_csv(tiny / "agent_curves.csv")
-    assert {r["method"] for r in agents} == set(R.LEARNERS) == {"dqlsi", "cql", "cql_centroid"}
+    learners = {m for m in P.METHODS if method_of(m).learns}
+    assert {r["method"] for r in agents} == learners == {"dqlsi", "cql", "cql_centroid"}
     assert {int(r["runs"]) for r in agents} == {2}
     net = read_csv(tiny / "network_curves.csv")
-    assert {r["method"] for r in net} == set(R.METHODS)
+    assert {r["method"] for r in net} == set(P.METHODS)
     every = set(range(TINY.episodes + TINY.eval_episodes))
-    for m in R.METHODS:
+    for m in P.METHODS:
         for st in TINY.settings:
             eps = {int(r["episode"]) for r in net if r["method"] == m and r["setting"] == st}
             # IS keeps nothing between episodes: only its evaluation episodes run (run_method).
@@ -163,9 +169,9 @@ def test_full_quick_reproduction(tmp_path: Path):
     for name in DATA_FILES:
         assert (out / name).is_file()
     rows = read_csv(out / "results.csv")
-    assert len(rows) == len(R.METHODS) * len(R.SETTINGS) * R.QUICK.runs
+    assert len(rows) == len(P.METHODS) * len(P.SETTINGS) * R.QUICK.runs
     for name in ("fig2_snapshot.png", "fig8_connected.png", "fig9_energy.png") + tuple(
-        f"fig{i + 3}_{s}.png" for i, s in enumerate(R.SETTINGS)
+        f"fig{i + 3}_{s}.png" for i, s in enumerate(P.SETTINGS)
     ):
         assert (out / "figures" / name).stat().st_size > 10_000, name
 
@@ -175,7 +181,7 @@ def test_skipping_learning_episodes_that_change_nothing_gives_the_full_runs_eval
     from uavbs_des.models.config import load_scenario
     from uavbs_des.run import run
 
-    path = R.scenario_dir() / "dynamic_even_rwp.toml"
+    path = RT.scenario_dir() / "dynamic_even_rwp.toml"
     s = load_scenario(
         path,
         [
@@ -186,9 +192,73 @@ def test_skipping_learning_episodes_that_change_nothing_gives_the_full_runs_eval
             "learning.max_steps=400",
         ],
     )
-    full, short = run(s, 5), R.run_method(s, 5)
+    full, short = run(s, 5), RT.run_method(s, 5)
     ev_full = [r for r in full.episode_rows if r["phase"] == "eval"]
     ev_short = [r for r in short.episode_rows if r["phase"] == "eval"]
     assert ev_short == ev_full
     assert [r for r in short.agent_rows if r["phase"] == "eval"] == [r for r in full.agent_rows if r["phase"] == "eval"]
     assert len(short.episode_rows) < len(full.episode_rows)
+
+
+# --- on the sweep engine: resume after a kill ----------------------------------------------
+
+SMALL = R.Plan(
+    runs=3,
+    episodes=2,
+    eval_episodes=1,
+    methods=("dqlsi", "is"),
+    settings=("static",),
+    overrides=("learning.max_steps=30", "metrics.sample_period_s=5.0"),
+    snapshot_setting="static",
+    snapshot_time_s=10.0,
+)
+KILLED = """
+import sys
+from uavbs_des import reproduce as R
+from uavbs_des.reproduce_tasks import Plan
+
+if __name__ == "__main__":
+    R.reproduce(sys.argv[1], {plan}, workers=2, figures=False)
+"""
+
+
+def test_a_killed_reproduction_resumes_with_the_same_bytes(tmp_path: Path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    whole = tmp_path / "whole"
+    R.reproduce(whole, SMALL, workers=1, figures=False)
+    out = tmp_path / "killed"
+    runs = out / "runs"
+    script = tmp_path / "killed.py"
+    script.write_text(KILLED.format(plan=repr(SMALL)))
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(out)],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while not (runs.is_dir() and len(list(runs.glob("*.json"))) >= 2):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)  # the whole process group, as an OOM kill would
+    proc.communicate(timeout=60)
+    done = {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in runs.glob("*.json")}
+    assert 2 <= len(done) < 6, "the reproduction was not killed part-way"
+    assert not (out / "results.csv").exists()
+    ran = []
+    R.reproduce(out, SMALL, workers=1, figures=False, progress=lambda i, n, t: ran.append(t.name))
+    assert len(ran) == 6 - len(done)  # the remaining tasks only
+    assert {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in done} == done  # not run again
+    for name in DATA_FILES:
+        assert (out / name).read_bytes() == (whole / name).read_bytes(), name
+    # A task file counts only for the same task: another plan runs everything again.
+    again = []
+    R.reproduce(out, replace(SMALL, episodes=3), workers=1, figures=False, progress=lambda i, n, t: again.append(t))
+    assert len(again) == 6

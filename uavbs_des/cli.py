@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from uavbs_des import __version__
+from uavbs_des.methods import method_of
 from uavbs_des.models.config import Scenario, ScenarioError, load_scenario
 from uavbs_des.progress import progress_bar
 
@@ -34,7 +35,9 @@ def _scenario(args: argparse.Namespace) -> Scenario:
         overrides.append(f"learning.episodes={args.episodes}")
     if getattr(args, "seed", None) is not None:
         overrides.append(f"seed={args.seed}")
-    return load_scenario(shipped.resolve(args.scenario), overrides)
+    scenario = load_scenario(shipped.resolve(args.scenario), overrides)
+    method_of(scenario["method"], scenario.source)  # an unknown method fails here, before any work
+    return scenario
 
 
 def _repeat_saved_evaluation(args: argparse.Namespace, overrides: list[str]) -> None:

@@ -8,34 +8,32 @@
 * ``fig9_energy.png`` -- energy across methods: per evaluation episode and to get the
   placement, box plots (Fig. 9).
 
-Every figure is written to ``DIR/figures`` atomically (temporary file, then rename).
+Every figure is written to ``DIR/figures`` atomically (temporary file, then rename). Figures
+are :class:`matplotlib.figure.Figure` objects, never registered with pyplot, drawn in the
+:data:`STYLE` of a :func:`matplotlib.rc_context` and saved with the Agg canvas that PNG output
+picks; importing this module changes neither matplotlib's backend nor its rcParams, so it works
+headless and leaves the caller's settings alone.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
-import numpy as np  # noqa: E402
+from uavbs_des.methods import method_of
+from uavbs_des.paper import FIGURE_OF, METHODS, SETTINGS, TITLE, paper_connected
 
-from uavbs_des.reproduce import LABEL, METHODS, SETTINGS, paper_connected  # noqa: E402
-
-#: Paper figure number of each setting's per-agent figure.
-FIGURE_OF = {s: i + 3 for i, s in enumerate(SETTINGS)}
-TITLE = {
-    "static": "static (400 static devices)",
-    "dynamic_even_rw": "dynamic, even, random walk",
-    "dynamic_even_rwp": "dynamic, even, random waypoint",
-    "dynamic_uneven_rw": "dynamic, uneven, random walk",
-    "dynamic_uneven_rwp": "dynamic, uneven, random waypoint",
-}
 #: Each baseline's two variants share a hue: the cited paper's own darker, ours lighter.
 COLOURS = {
     "dqlsi": "tab:blue",
@@ -45,7 +43,31 @@ COLOURS = {
     "is": "#7fbf7b",
     "es": "tab:red",
 }
-plt.rcParams.update({"font.size": 10, "axes.grid": True, "grid.alpha": 0.3})
+#: The figures' style, applied while each figure is drawn and saved (matplotlib.rc_context),
+#: so that importing or calling this module changes no global setting.
+STYLE = {"font.size": 10, "axes.grid": True, "grid.alpha": 0.3}
+
+
+def _styled(draw: Callable[..., Path]) -> Callable[..., Path]:
+    @functools.wraps(draw)
+    def wrapper(*args: Any, **kwargs: Any) -> Path:
+        with matplotlib.rc_context(STYLE):
+            return draw(*args, **kwargs)
+
+    return wrapper
+
+
+def _label(method: str) -> str:
+    try:
+        return method_of(method).label
+    except ValueError:  # a method not registered in this process: its name
+        return method
+
+
+def _methods(results: list[dict[str, str]]) -> list[str]:
+    """The methods of a results table: the paper's in their order, then any other in order of appearance."""
+    present = list(dict.fromkeys(r["method"] for r in results))
+    return [m for m in METHODS if m in present] + [m for m in present if m not in METHODS]
 
 
 def _read(path: Path) -> list[dict[str, str]]:
@@ -63,20 +85,20 @@ def _save(fig, path: Path) -> Path:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    finally:
-        plt.close(fig)
     return path
 
 
+@_styled
 def plot_snapshot(rows: list[dict[str, str]], path: Path, title: str) -> Path:
     """Fig. 2: UAVs, static (blue) and mobile (red) devices, covered ground (grey)."""
-    fig, ax = plt.subplots(figsize=(6.2, 6.0))
+    fig = Figure(figsize=(6.2, 6.0))
+    ax = fig.subplots()
     cov = [(float(r["x_m"]), float(r["y_m"])) for r in rows if r["kind"] == "covered"]
     if cov:
         # The 50 m raster as touching cells (markers of a fixed size left gaps between them).
         cell = 50.0
         for x, y in cov:
-            ax.add_patch(plt.Rectangle((x - cell / 2, y - cell / 2), cell, cell, color="0.9", lw=0, zorder=0))
+            ax.add_patch(Rectangle((x - cell / 2, y - cell / 2), cell, cell, color="0.9", lw=0, zorder=0))
         ax.scatter([], [], marker="s", s=38, color="0.9", label="SINR ≥ γ_th")
     for kind, colour in (("static", "tab:blue"), ("mobile", "tab:red")):
         pts = np.array([(float(r["x_m"]), float(r["y_m"])) for r in rows if r["kind"] == kind]).reshape(-1, 2)
@@ -103,11 +125,13 @@ def plot_snapshot(rows: list[dict[str, str]], path: Path, title: str) -> Path:
     return _save(fig, path)
 
 
+@_styled
 def plot_agents(agent: list[dict[str, str]], net: list[dict[str, str]], setting: str, path: Path) -> Path:
     """Figs 3-7: DQLSI per agent over the episodes, and fairness with area."""
     rows = [r for r in agent if r["method"] == "dqlsi" and r["setting"] == setting]
     nrows = [r for r in net if r["method"] == "dqlsi" and r["setting"] == setting]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig = Figure(figsize=(10, 7))
+    axes = fig.subplots(2, 2, sharex=True)
     agents = sorted({int(r["agent"]) for r in rows})
     panels = (
         ("reward", "accumulated reward per episode", axes[0, 0], 1.0),
@@ -176,16 +200,18 @@ def _boxes(ax, results: list[dict[str, str]], key: str, scale: float, methods, s
             patch.set(facecolor=COLOURS.get(m, "0.7"), alpha=0.55)
         for med in bp["medians"]:
             med.set(color="black")
-        ax.plot([], [], color=COLOURS.get(m, "0.7"), lw=8, alpha=0.55, label=LABEL.get(m, m))
+        ax.plot([], [], color=COLOURS.get(m, "0.7"), lw=8, alpha=0.55, label=_label(m))
     ax.set_xticks(np.arange(len(settings)))
     ax.set_xticklabels([s.replace("dynamic_", "").replace("_", " ") for s in settings])
 
 
+@_styled
 def plot_connected(results: list[dict[str, str]], path: Path) -> Path:
     """Fig. 8: % connected across methods (box plots), with the paper's means as stars."""
-    methods = [m for m in METHODS if any(r["method"] == m for r in results)]
+    methods = _methods(results)
     settings = [s for s in SETTINGS if any(r["setting"] == s for r in results)]
-    fig, axes = plt.subplots(2, 1, figsize=(10, 8), sharex=True)
+    fig = Figure(figsize=(10, 8))
+    axes = fig.subplots(2, 1, sharex=True)
     for ax, key, label in (
         (axes[0], "placement_connected_fraction", "devices connected (%)\nat placement (the paper's count)"),
         (axes[1], "connected_fraction", "devices connected (%)\ntime mean from take-off"),
@@ -208,11 +234,13 @@ def plot_connected(results: list[dict[str, str]], path: Path) -> Path:
     return _save(fig, path)
 
 
+@_styled
 def plot_energy(results: list[dict[str, str]], path: Path) -> Path:
     """Fig. 9: energy across methods -- per evaluation episode and to get the placement."""
-    methods = [m for m in METHODS if any(r["method"] == m for r in results)]
+    methods = _methods(results)
     settings = [s for s in SETTINGS if any(r["setting"] == s for r in results)]
-    fig, axes = plt.subplots(2, 1, figsize=(10, 8), sharex=True)
+    fig = Figure(figsize=(10, 8))
+    axes = fig.subplots(2, 1, sharex=True)
     _boxes(axes[0], results, "placement_energy_kj", 1.0, methods, settings)
     axes[0].set_yscale("log")
     axes[0].set_ylabel("energy to placement, all UAVs (kJ)\ntake-off to placement; ES: + its sweep")

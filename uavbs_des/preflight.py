@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from actors.world import radio_params, start_positions
-from uavbs_des.models.channel import _best_sinr, coverage_grid, received_power
+from uavbs_des.models.channel import best_sinr, coverage_grid, received_power
 from uavbs_des.models.config import Scenario
 
 #: Cell of the raster on which the start's coverage is checked (m).
@@ -25,7 +25,7 @@ def start_warning(scenario: Scenario) -> str | None:
     xyz = start_positions(s)
     radio = radio_params(s)
     grid, _ = coverage_grid(s["area.width_m"], s["area.height_m"], CELL_M)
-    _, best = _best_sinr(grid, xyz, radio)
+    _, best = best_sinr(grid, xyz, radio)
     if len(grid) == 0 or best.max() >= radio.threshold:
         return None
     best_db = 10.0 * np.log10(best.max())

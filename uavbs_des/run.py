@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from actors.world import World, q_learner, state_space
+from actors.world import World
 from uavbs_des import __version__
+from uavbs_des.methods import check_method
 from uavbs_des.models.config import Scenario
 from uavbs_des.models.event_types import uav_slots
 from uavbs_des.models.policy import Policy
@@ -138,15 +139,16 @@ class RunResult:
 
 
 def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
-    """One DQLSI policy per UAV slot (``uavs.count`` plus the ``uav_join`` events), each with
-    its own stream; for a baseline (``method`` cql, is or es), its commanded UAV policies."""
-    s = scenario
-    if s["method"] != "dqlsi":
-        from actors.controller import make_baseline_policies
+    """The policies of the scenario's ``method`` (:mod:`uavbs_des.methods`), one per UAV slot
+    (``uavs.count`` plus the ``uav_join`` events): DQLSI's learners, each with its own stream,
+    or a baseline's commanded UAVs.
 
-        return make_baseline_policies(s, seed, uav_slots(s))
-    space = state_space(s)
-    return [q_learner(s, seed, j, space) for j in range(uav_slots(s))]
+    Raises:
+        ScenarioError: The method is unknown, needs an extra that is not installed, or does not
+            fit the scenario.
+    """
+    n_slots = uav_slots(scenario)
+    return check_method(scenario, n_slots).make_policies(scenario, seed, n_slots)
 
 
 def run_episode(scenario: Scenario, seed: int, episode: int, policies: list[Policy], learning: bool) -> World:

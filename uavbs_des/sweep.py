@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from uavbs_des import __version__, shipped
+from uavbs_des.methods import method_of
 from uavbs_des.models.config import SCHEMA, Scenario, ScenarioError, flatten_tables, load_scenario, read_toml
 from uavbs_des.results import csv_text, json_text, write_atomic
 from uavbs_des.run import RunResult, run
@@ -200,8 +201,8 @@ def _point_specs(src: str, raw: dict) -> tuple[list[str], list[tuple[str, dict[s
     return [], [("base", {})]
 
 
-def _config(scenario: Scenario) -> dict[str, Any]:
-    """Every resolved value but ``seed``, as it reads back from JSON."""
+def resolved_config(scenario: Scenario) -> dict[str, Any]:
+    """Every resolved value but ``seed``, as it reads back from JSON (what a run file stores)."""
     return json.loads(json_text({k: v for k, v in sorted(scenario.values.items()) if k != "seed"}))
 
 
@@ -212,7 +213,7 @@ def point_id(scenario: Scenario) -> str:
     A new scenario key, which comes with its default, leaves the ids unchanged; a changed
     default is caught by :func:`read_run`, which compares every value a run was made with.
     """
-    values = {k: v for k, v in _config(scenario).items() if k not in SCHEMA or v != _config_default(k)}
+    values = {k: v for k, v in resolved_config(scenario).items() if k not in SCHEMA or v != _config_default(k)}
     return hashlib.sha256(json_text(values).encode()).hexdigest()[:12]
 
 
@@ -267,6 +268,7 @@ def load_sweep(path: str | Path) -> Sweep:
     for i, (where, over) in enumerate(specs):
         try:
             scenario = base.with_overrides(over, "<point>") if over else base
+            method_of(scenario["method"])  # an unknown method fails here, not in every run
         except ScenarioError as e:
             shown = ", ".join(f"{k}={v!r}" for k, v in over.items())
             key = f"{where}.{e.key}" if e.key else where
@@ -558,7 +560,7 @@ def read_run(path: Path, point: Point, seed: int) -> dict[str, Any] | None:
     stored = rec.get("config")
     if not isinstance(stored, dict):
         return None
-    for key, value in _config(point.scenario).items():
+    for key, value in resolved_config(point.scenario).items():
         if (stored[key] if key in stored else _config_default(key)) != value:
             return None
     return rec
@@ -573,7 +575,7 @@ def _record(sweep: Sweep, point: Point, seed: int, outcome: dict[str, Any]) -> d
         "overrides": list(point.scenario.overrides),
         "version": __version__,
         **outcome,
-        "config": _config(point.scenario),
+        "config": resolved_config(point.scenario),
     }
 
 
@@ -696,47 +698,144 @@ def _run_on(
     lost: Callable[[], str | None],
 ) -> SweepReport:
     (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
-    report = SweepReport(sweep.name, len(sweep.runs()))
-    todo: deque[tuple[Point, int]] = deque()
-    for point, seed in sweep.runs():
-        rec = read_run(run_path(out, point, seed), point, seed)
-        if rec is not None and rec["status"] == "ok":
+    jobs = [
+        Job(
+            point.index,
+            seed,
+            run_path(out, point, seed),
+            lambda p=point, s=seed: Task(p.scenario.with_overrides({"seed": s}), s),
+        )
+        for point, seed in sweep.runs()
+    ]
+    runs = dict(zip((j.path for j in jobs), sweep.runs(), strict=True))
+
+    def done_before(job: Job) -> bool:
+        rec = read_run(job.path, *runs[job.path])
+        return rec is not None and rec["status"] == "ok"
+
+    def record(job: Job, outcome: dict[str, Any]) -> str:
+        return json_text(_record(sweep, *runs[job.path], outcome))
+
+    report = SweepReport(sweep.name, len(jobs))
+    run_jobs(
+        jobs,
+        executor,
+        execute,
+        report,
+        done_before=done_before,
+        record=record,
+        window=window,
+        make_bar=lambda skipped: _progress_bar(report.total, skipped, sweep.name, progress),
+        lost=lost,
+        on_interrupt=lambda: gather(sweep, out),
+    )
+    report.results = gather(sweep, out)
+    report.elapsed_s = time.perf_counter() - t0
+    return report
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run for :func:`run_jobs`.
+
+    Attributes:
+        index: Its number in reports (a sweep's point index, a reproduction's task index).
+        seed: Its seed (in reports).
+        path: The file its record is written to, atomically, when it ends.
+        task: Makes the picklable argument handed to the worker function (made at submission,
+            so that only the runs in flight are held).
+    """
+
+    index: int
+    seed: int
+    path: Path
+    task: Callable[[], Any]
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    executor: cf.Executor,
+    fn: Callable[[Any], dict[str, Any]],
+    report: SweepReport,
+    *,
+    done_before: Callable[[Job], bool],
+    record: Callable[[Job, dict[str, Any]], str],
+    window: int,
+    make_bar: Callable[[int], Any] | None = None,
+    lost: Callable[[], str | None] = _never_lost,
+    on_done: Callable[[Job, dict[str, Any]], None] | None = None,
+    on_interrupt: Callable[[], Any] | None = None,
+) -> SweepReport:
+    """The engine of sweeps and reproductions: run every job not done before on ``executor``.
+
+    Each job found done (``done_before``) is skipped; the others are submitted as
+    ``fn(job.task())``, at most ``window`` at a time. ``fn`` returns ``{"status": "ok", ...}``
+    or ``{"status": "error", "error": message, ...}`` and never raises for an error of the run;
+    each outcome is written at once, atomically, as ``record(job, outcome)`` to ``job.path``,
+    so a start after a kill skips it. A run the engine loses (a dead worker, a lost scheduler)
+    is counted as not run and left for the next start.
+
+    Args:
+        jobs: The runs, in order (the folders of their paths exist).
+        executor: The engine (:func:`open_executor`, or any executor).
+        fn: The worker function (module-level, so that it pickles).
+        report: Counts go here (``skipped``, ``finished``, ``failed``, ``not_run``, ...).
+        done_before: Whether a job's record is there, usable and successful.
+        record: The text of a job's record file.
+        window: Most runs submitted and not yet collected.
+        make_bar: Makes a tqdm-like progress bar (``update(1)``, ``close()``) or None, given
+            the count of jobs done before.
+        lost: The engine's health check (:func:`open_executor`).
+        on_done: Called with each job and its outcome once its record is written.
+        on_interrupt: Called on Ctrl-C, after cancelling the runs in flight (e.g. to gather).
+
+    Returns:
+        ``report``, filled in.
+
+    Raises:
+        KeyboardInterrupt: On Ctrl-C, after ``on_interrupt``.
+    """
+    todo: deque[Job] = deque()
+    for job in jobs:
+        if done_before(job):
             report.skipped += 1
         else:
-            todo.append((point, seed))
-    bar = _progress_bar(report.total, report.skipped, sweep.name, progress)
-    pending: dict[cf.Future, tuple[Point, int]] = {}
+            todo.append(job)
+    bar = make_bar(report.skipped) if make_bar is not None else None
+    pending: dict[cf.Future, Job] = {}
     broken: str | None = None
     try:
         while todo or pending:
             while todo and broken is None and len(pending) < max(1, window):
-                point, seed = todo[0]
+                job = todo[0]
                 try:
-                    future = executor.submit(execute, Task(point.scenario.with_overrides({"seed": seed}), seed))
+                    future = executor.submit(fn, job.task())
                 except (cf.BrokenExecutor, RuntimeError) as e:
                     broken = f"{type(e).__name__}: {e}"
                     break
                 todo.popleft()
-                pending[future] = (point, seed)
+                pending[future] = job
             if broken is not None and not pending:
                 break
             # Bounded: Ctrl-C is seen, and a lost engine noticed, within a tick.
             done, _ = cf.wait(pending, timeout=TICK_S, return_when=cf.FIRST_COMPLETED)
             for future in done:
-                point, seed = pending.pop(future)
+                job = pending.pop(future)
                 try:
                     outcome = future.result()
                 except Exception as e:  # the engine lost the run (CancelledError too): leave it for the next start
                     report.not_run += 1
                     why = f"{type(e).__name__}: {e}" if str(e) else f"{type(e).__name__} (dropped by the engine)"
-                    report.lost_runs.append((point.index, seed, why))
+                    report.lost_runs.append((job.index, job.seed, why))
                 else:
-                    write_atomic(run_path(out, point, seed), json_text(_record(sweep, point, seed, outcome)))
+                    write_atomic(job.path, record(job, outcome))
                     if outcome["status"] == "ok":
                         report.finished += 1
                     else:
                         report.failed += 1
-                        report.errors.append((point.index, seed, outcome["error"]))
+                        report.errors.append((job.index, job.seed, outcome["error"]))
+                    if on_done is not None:
+                        on_done(job, outcome)
                 if bar is not None:
                     bar.update(1)
             report.lost = lost()
@@ -747,20 +846,19 @@ def _run_on(
                 break
         if broken is not None:
             report.not_run += len(todo)
-            report.lost_runs.extend((p.index, s, broken) for p, s in todo)
+            report.lost_runs.extend((j.index, j.seed, broken) for j in todo)
     except KeyboardInterrupt:
         for future in pending:
             future.cancel()
         if bar is not None:
             bar.close()
             bar = None
-        gather(sweep, out)
+        if on_interrupt is not None:
+            on_interrupt()
         raise
     finally:
         if bar is not None:
             bar.close()
-    report.results = gather(sweep, out)
-    report.elapsed_s = time.perf_counter() - t0
     return report
 
 

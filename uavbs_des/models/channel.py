@@ -99,7 +99,7 @@ def associate(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) ->
     m, n = len(ground_xy), len(uav_xyz)
     if n == 0 or m == 0:
         return np.full(m, UNSERVED, dtype=np.int64)
-    best, best_g = _best_sinr(ground_xy, uav_xyz, radio)
+    best, best_g = best_sinr(ground_xy, uav_xyz, radio)
     serving = np.where(best_g >= radio.threshold, best, UNSERVED)
     counts = np.bincount(serving[serving >= 0], minlength=n)
     over = np.flatnonzero(counts > radio.max_devices)
@@ -116,7 +116,7 @@ BLOCK_PAIRS = 1 << 16
 KERNEL_PAIRS = 1 << 18
 
 
-def _best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> tuple[np.ndarray, np.ndarray]:
+def best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> tuple[np.ndarray, np.ndarray]:
     """Index of the strongest-SINR UAV of every point and that SINR.
 
     SINR_j = S_j / (T - S_j + noise) grows with S_j, so the strongest signal gives the
@@ -191,5 +191,5 @@ def area_covered_km2(grid_xy: np.ndarray, cell_km2: float, uav_xyz: np.ndarray, 
     """
     if len(uav_xyz) == 0:
         return 0.0
-    _, best = _best_sinr(grid_xy, uav_xyz, radio)
+    _, best = best_sinr(grid_xy, uav_xyz, radio)
     return float(np.count_nonzero(best >= radio.threshold)) * cell_km2

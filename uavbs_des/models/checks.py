@@ -73,6 +73,13 @@ def text(v: Any) -> str:
     return v
 
 
+def identifier(v: Any) -> str:
+    """A name such as a registered method's: a Python identifier (letters, digits, _)."""
+    if not isinstance(v, str) or not v.isidentifier():
+        raise ValueError("a name (letters, digits and _, not starting with a digit)")
+    return v
+
+
 def boolean(v: Any) -> bool:
     if not isinstance(v, bool):
         raise ValueError("true or false")

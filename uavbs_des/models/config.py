@@ -17,14 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from uavbs_des.models import constants as C
-from uavbs_des.models.checks import SubkeyError, boolean, choice, integer, number, numbers, points3, text
+from uavbs_des.models.checks import SubkeyError, boolean, choice, identifier, integer, number, numbers, points3, text
 from uavbs_des.models.event_types import check_events, cross_check
 from uavbs_des.models.goal import GOALS
 from uavbs_des.models.placement import PLACEMENTS
 from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
 
-#: DQLSI, the paper's three baselines, and the cited papers' own IS and CQL (uavbs_des.models.baselines)
-METHODS = ("dqlsi", "cql", "is", "es", "is_mozaffari", "cql_centroid")
 MOBILITY_MODELS = ("random_walk", "random_waypoint")
 LOSS_MODELS = ("iid", "gilbert_elliott")
 
@@ -62,12 +60,13 @@ SCHEMA: dict[str, Key] = {
     "name": _k(text, "", "", "Free-text name of the scenario."),
     "seed": _k(integer(0), 0, "", "Run seed; every actor's stream derives from it (--seed)."),
     "method": _k(
-        choice(*METHODS),
+        identifier,
         "dqlsi",
         "",
-        "Placement method: dqlsi, or a baseline: cql (cluster Q-learning), is (iterative search), "
-        "es (exhaustive search), is_mozaffari and cql_centroid (IS and CQL as their own papers "
-        "define them); see docs/REPRODUCTION.md.",
+        "Placement method, a name registered in uavbs_des.methods: dqlsi, or a baseline: cql "
+        "(cluster Q-learning), is (iterative search), es (exhaustive search), is_mozaffari and "
+        "cql_centroid (IS and CQL as their own papers define them); see docs/REPRODUCTION.md and "
+        "docs/EXTENDING.md.",
     ),
     "area.width_m": _k(number(0, lo_open=True), 1000.0, "m", "Width (x) of the area."),
     "area.height_m": _k(number(0, lo_open=True), 1000.0, "m", "Height (y) of the area."),

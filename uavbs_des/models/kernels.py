@@ -16,7 +16,7 @@ import os
 
 @functools.cache
 def best_sinr_kernel():
-    """The compiled kernel of :func:`uavbs_des.models.channel._best_sinr` for alpha = 2
+    """The compiled kernel of :func:`uavbs_des.models.channel.best_sinr` for alpha = 2
     (:func:`uavbs_des.models._numba_kernels.best_sinr_free_space`), or None without numba (or when
     disabled). Imported and compiled once per process, at its first use."""
     if os.environ.get("UAVBS_DES_NUMBA", "1") == "0":

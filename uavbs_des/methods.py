@@ -1,0 +1,347 @@
+"""The placement methods -- DQLSI and the baselines -- and their registry.
+
+A scenario's ``method`` key names a registered method. A method is a subclass of
+:class:`Method`, registered by name with :func:`register_method` (the way scenario events are,
+:mod:`uavbs_des.models.event_types`). It says everything the rest of the code needs of it:
+
+* how to build its UAV policies (:meth:`Method.make_policies`) and whether a scenario fits it
+  (:meth:`Method.check`);
+* its label in tables and figures (:attr:`Method.label`), whether its agents learn
+  (:attr:`Method.learns`: per-agent learning curves), the paper's method it stands for
+  (:attr:`Method.paper`) and where it is defined (:attr:`Method.reference`);
+* what the reproduction (:mod:`uavbs_des.reproduce_tasks`) counts for it: how to run it
+  without the learning episodes that change nothing (:meth:`Method.learning_done`), the energy of
+  its search (:meth:`Method.search`) and its energy to placement
+  (:meth:`Method.to_placement_kj`).
+
+The six built-in methods are :class:`DQLSI`, :class:`CQL`, :class:`CQLCentroid`,
+:class:`IS`, :class:`ISMozaffari` and :class:`ES`. Installed packages can add methods through
+the entry-point group :data:`ENTRY_POINT_GROUP`; docs/EXTENDING.md ("A new method") writes one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from importlib.metadata import entry_points
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from uavbs_des.models import baselines as B
+from uavbs_des.models.config import Scenario, ScenarioError
+
+if TYPE_CHECKING:
+    from uavbs_des.models.policy import Policy
+
+#: Entry-point group through which installed packages can provide methods.
+ENTRY_POINT_GROUP = "uavbs_des.methods"
+
+
+class Method:
+    """Base class of the placement methods.
+
+    Subclasses set the class attributes and implement :meth:`make_policies`;
+    :func:`register_method` gives them their name. The defaults are DQLSI's accounting: a
+    learner whose search energy is the energy of its learning episodes.
+
+    Attributes:
+        name: The registered name, the scenario's ``method`` (set by :func:`register_method`).
+        label: The name in tables and figures.
+        learns: Its agents learn over the learning episodes (their per-agent curves are kept).
+        paper: The method of the paper (arXiv 2106.00845) it stands for -- ``dqlsi``, ``cql``,
+            ``is`` or ``es`` -- whose reference numbers it is compared with; None if none.
+        reference: Where the method is defined (a citation, or "this simulator").
+        extra_keys: Keys of the controller's run statistics the reproduction keeps in its
+            manifest (e.g. ES's sweep).
+    """
+
+    name: ClassVar[str] = ""
+    label: ClassVar[str] = ""
+    learns: ClassVar[bool] = False
+    paper: ClassVar[str | None] = None
+    reference: ClassVar[str] = ""
+    extra_keys: ClassVar[tuple[str, ...]] = ()
+
+    def check(self, scenario: Scenario, n_slots: int) -> None:
+        """Check that the scenario fits the method and that its extras are installed.
+
+        Args:
+            scenario: The validated scenario.
+            n_slots: UAV slots (``uavs.count`` plus the ``uav_join`` events).
+
+        Raises:
+            ScenarioError: Naming the scenario's file and key.
+        """
+
+    def make_policies(self, scenario: Scenario, seed: int, n_slots: int) -> list[Policy]:
+        """One policy per UAV slot, living across the episodes of a run.
+
+        Args:
+            scenario: The validated scenario (checked by :meth:`check`).
+            seed: The run seed.
+            n_slots: UAV slots (``uavs.count`` plus the ``uav_join`` events).
+        """
+        raise NotImplementedError
+
+    def learning_done(self, policies: Sequence[Policy]) -> bool:
+        """Whether the learning episodes left can no longer change the evaluation episodes.
+
+        Asked before each learning episode of a reproduction run (:mod:`uavbs_des.reproduce_tasks`),
+        which skips the rest once it is True; the evaluation episodes keep their numbers (and so
+        their streams), so they are a full run's. False by default: every learning episode runs.
+        """
+        return False
+
+    def search(self, stats: dict[str, Any], learn_rows: Sequence[dict], eval_eps: set[int]) -> tuple[float, float]:
+        """The energy spent to get the placement (kJ, all UAVs) and the fraction of the runs'
+        searches that ended.
+
+        Args:
+            stats: The controller's statistics of the run (``actors.controller.Team.stats``;
+                ``{"episodes": []}`` without a controller).
+            learn_rows: The run's learning episodes (``uavbs_des.run.EPISODE_COLUMNS``).
+            eval_eps: The numbers of its evaluation episodes.
+
+        Returns:
+            (energy in kJ, fraction in [0, 1]); by default all learning episodes' energy, 1.
+        """
+        return float(sum(r["energy_kj"] for r in learn_rows)), 1.0
+
+    def to_placement_kj(self, placed_kj: float, search_kj: float) -> float:
+        """Energy to placement (kJ): take-off to placement in the evaluation episodes, by default."""
+        return placed_kj
+
+    def extra(self, stats: dict[str, Any]) -> dict[str, Any]:
+        """The statistics (:attr:`extra_keys`) the reproduction keeps for this run."""
+        return {k: stats[k] for k in self.extra_keys if k in stats}
+
+
+#: Methods by name, in the order they were registered.
+REGISTRY: dict[str, type[Method]] = {}
+_plugins_loaded = False
+
+
+def register_method(name: str, replace: bool = False) -> Callable[[type[Method]], type[Method]]:
+    """Class decorator registering a method under ``name``.
+
+    Args:
+        name: The scenario's ``method``.
+        replace: Allow replacing another class registered under the same name.
+
+    Raises:
+        ValueError: ``name`` is not an identifier, or is taken by another class (and not ``replace``).
+        TypeError: The class is not a subclass of :class:`Method`.
+    """
+
+    def deco(cls: type[Method]) -> type[Method]:
+        if not (isinstance(cls, type) and issubclass(cls, Method)):
+            raise TypeError(f"method {name!r} must be a subclass of uavbs_des.methods.Method")
+        if not name.isidentifier():
+            raise ValueError(f"method name {name!r} must be an identifier")
+        old = REGISTRY.get(name)
+        if old is not None and old is not cls and not replace:
+            raise ValueError(f"method {name!r} is already registered ({old.__module__}.{old.__qualname__})")
+        cls.name = name
+        cls.label = cls.label or name
+        REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def unregister_method(name: str) -> None:
+    """Remove a method (for tests and notebooks)."""
+    REGISTRY.pop(name, None)
+
+
+def _load_plugins() -> None:
+    global _plugins_loaded
+    if not _plugins_loaded:
+        _plugins_loaded = True
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name not in REGISTRY:
+                register_method(ep.name)(ep.load())
+
+
+def method_of(name: str, source: str = "method") -> Method:
+    """The registered method ``name``.
+
+    Args:
+        name: A scenario's ``method``.
+        source: Where the name comes from (a scenario file), for the message.
+
+    Raises:
+        ScenarioError: No method is registered under ``name``.
+    """
+    if name not in REGISTRY:
+        _load_plugins()
+    cls = REGISTRY.get(name)
+    if cls is None:
+        known = ", ".join(repr(m) for m in REGISTRY)
+        raise ScenarioError(source, "method", f"unknown method {name!r}: one of {known}")
+    return cls()
+
+
+def check_method(scenario: Scenario, n_slots: int | None = None) -> Method:
+    """The scenario's method, checked against the scenario (:meth:`Method.check`).
+
+    Raises:
+        ScenarioError: An unknown method, or a scenario that does not fit it.
+    """
+    from uavbs_des.models.event_types import uav_slots
+
+    method = method_of(scenario["method"], scenario.source)
+    method.check(scenario, uav_slots(scenario) if n_slots is None else n_slots)
+    return method
+
+
+# --- the built-in methods -------------------------------------------------------------------
+
+
+@register_method("dqlsi")
+class DQLSI(Method):
+    """Decentralised Q-learning with shared information (the paper's method): one Q table per UAV."""
+
+    label = "DQLSI"
+    learns = True
+    paper = "dqlsi"
+    reference = "Omoniwa et al., arXiv 2106.00845, Sec. IV"
+
+    def make_policies(self, scenario: Scenario, seed: int, n_slots: int) -> list[Policy]:
+        from actors.world import q_learner, state_space
+
+        space = state_space(scenario)
+        return [q_learner(scenario, seed, j, space) for j in range(n_slots)]
+
+
+class Baseline(Method):
+    """A baseline: UAVs commanded by a central controller (``actors.controller``)."""
+
+    def controller(self) -> type:
+        """The controller class (a subclass of ``actors.controller.Controller``)."""
+        raise NotImplementedError
+
+    def make_policies(self, scenario: Scenario, seed: int, n_slots: int) -> list[Policy]:
+        from actors.controller import team_policies
+
+        return team_policies(scenario, seed, n_slots, self.controller())
+
+
+def _need(method: str, scenario: Scenario, need: Callable[[], None]) -> None:
+    try:
+        need()
+    except B.MissingExtra as e:
+        raise ScenarioError(scenario.source, "method", f"{method} {e}") from None
+
+
+@register_method("cql")
+class CQL(Baseline):
+    """Cluster Q-learning as we strengthened it: k-means clusters, a Q-learner per UAV on its 3-D position."""
+
+    label = "CQL (ours)"
+    learns = True
+    paper = "cql"
+    reference = "Liu et al. (the paper's CQL), with our state and reward; docs/REPRODUCTION.md"
+
+    def check(self, scenario: Scenario, n_slots: int) -> None:
+        _need("cql", scenario, B.need_sklearn)
+
+    def controller(self) -> type:
+        from actors.controller import CQLController
+
+        return CQLController
+
+
+@register_method("cql_centroid")
+class CQLCentroid(Baseline):
+    """CQL as Liu et al. describe it: GA-K-means cells, each UAV follows its cell's centroid."""
+
+    label = "CQL (Liu)"
+    learns = True
+    paper = "cql"
+    reference = "Liu et al., IEEE JSAC 2019 (the paper's ref. for CQL)"
+
+    def controller(self) -> type:
+        from actors.controller import CQLCentroidController
+
+        return CQLCentroidController
+
+
+class _IterativeSearch(Baseline):
+    """IS keeps nothing from one episode to the next: its learning episodes change nothing."""
+
+    paper = "is"
+
+    def learning_done(self, policies: Sequence[Policy]) -> bool:
+        return True
+
+    def search(self, stats: dict[str, Any], learn_rows: Sequence[dict], eval_eps: set[int]) -> tuple[float, float]:
+        """Take-off to the end of the search, and how often it converged, over the evaluation episodes."""
+        ctl = {e["episode"]: e for e in stats["episodes"]}
+        energy = float(np.mean([ctl[e]["is_search_energy_kj"] for e in eval_eps]))
+        return energy, float(np.mean([ctl[e]["is_converged"] for e in eval_eps]))
+
+
+@register_method("is")
+class IS(_IterativeSearch):
+    """Iterative search as we strengthened it: one association + location update per scan while it improves."""
+
+    label = "IS (ours)"
+    reference = "Mozaffari et al. (the paper's IS), stopping when the devices served stop rising"
+
+    def controller(self) -> type:
+        from actors.controller import ISController
+
+        return ISController
+
+
+@register_method("is_mozaffari")
+class ISMozaffari(_IterativeSearch):
+    """IS as Mozaffari et al. define it: the paper's problem solved at every scan, stops by least flight."""
+
+    label = "IS (Mozaffari)"
+    reference = "Mozaffari et al., IEEE TWC 2017 (the paper's ref. for IS)"
+
+    def check(self, scenario: Scenario, n_slots: int) -> None:
+        _need("is_mozaffari", scenario, B.need_scipy)
+
+    def controller(self) -> type:
+        from actors.controller import MozaffariController
+
+        return MozaffariController
+
+
+@register_method("es")
+class ES(Baseline):
+    """Exhaustive search: every combination of a coarse grid's positions, across the learning episodes."""
+
+    label = "ES"
+    paper = "es"
+    reference = "the paper's ES (Sec. V)"
+    extra_keys = ("es_measured", "es_combinations", "es_best_value", "es_search_episodes", "es_end")
+
+    def check(self, scenario: Scenario, n_slots: int) -> None:
+        s = scenario
+        if n_slots != s["uavs.count"]:
+            raise ScenarioError(s.source, "method", "es sweeps a fixed fleet: uav_join events are not supported")
+        if s["uavs.count"] > s["baselines.es_grid"] ** 2:
+            raise ScenarioError(s.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
+
+    def controller(self) -> type:
+        from actors.controller import ESController
+
+        return ESController
+
+    def learning_done(self, policies: Sequence[Policy]) -> bool:
+        """Once its sweep has ended, ES only holds its best combination."""
+        from actors.controller import team_of
+
+        return team_of(list(policies)).es.complete
+
+    def search(self, stats: dict[str, Any], learn_rows: Sequence[dict], eval_eps: set[int]) -> tuple[float, float]:
+        """The whole sweep's energy, and whether it ended."""
+        return stats["es_search_energy_kj"], float(stats["es_complete"])
+
+    def to_placement_kj(self, placed_kj: float, search_kj: float) -> float:
+        """ES adds its whole sweep, without which it has no placement (the paper's Fig. 9 counts it so)."""
+        return placed_kj + search_kj
