@@ -7,7 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from uavbs_des import methods as M
@@ -37,6 +36,7 @@ def test_every_method_of_the_paper_is_registered_with_what_reproduce_needs():
     assert P.paper_connected("cql_centroid", "static") == P.paper_connected("cql", "static") == 89.0
     assert P.paper_connected("is_mozaffari", "dynamic_even_rw") == 48.0
     assert P.paper_energy("es", "static") == "hundreds of kJ"
+    assert P.paper_connected("not_registered", "static") is None and P.paper_energy("not_registered", "static") == ""
     # ES alone counts its sweep into the energy to placement.
     assert [m for m in P.METHODS if M.method_of(m).to_placement_kj(1.0, 10.0) != 1.0] == ["es"]
 
@@ -89,7 +89,7 @@ def test_the_example_method_runs_and_reproduce_counts_it_without_a_special_case(
     assert [ep for ep, *_ in out["network"]] == [1, 2]
     agent_rows, net_rows = curves([Task("hover", "static", 0, 3, str(path))], [out])
     assert agent_rows == [] and len(net_rows) == 2
-    assert np.isnan(P.paper_connected("hover", "static") or np.nan)
+    assert P.paper_connected("hover", "static") is None  # not a method of the paper
 
 
 def test_the_example_script_runs(tmp_path: Path):

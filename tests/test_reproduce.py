@@ -137,6 +137,7 @@ def test_plot_redraws_the_figures_from_saved_results(tiny: Path, tmp_path: Path,
         ["--set", "nokey=1"],
         ["--calibrate=abc"],
         ["--scenarios", "/nonexistent"],
+        ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
     ],
 )
 def test_bad_input_is_one_error_line_and_writes_nothing(args, tmp_path: Path, capsys):
@@ -262,3 +263,13 @@ def test_a_killed_reproduction_resumes_with_the_same_bytes(tmp_path: Path):
     again = []
     R.reproduce(out, replace(SMALL, episodes=3), workers=1, figures=False, progress=lambda i, n, t: again.append(t))
     assert len(again) == 6
+
+
+def test_a_reproduction_on_a_dask_cluster_gives_the_same_bytes(tmp_path: Path):
+    distributed = pytest.importorskip("distributed")
+    plan = replace(SMALL, runs=1)
+    R.reproduce(tmp_path / "local", plan, workers=0, figures=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        R.reproduce(tmp_path / "dask", plan, scheduler=cluster.scheduler_address, figures=False)
+    for name in DATA_FILES:
+        assert (tmp_path / "dask" / name).read_bytes() == (tmp_path / "local" / name).read_bytes(), name

@@ -9,6 +9,7 @@ reproduction (:mod:`uavbs_des.reproduce`) and the figures (:mod:`uavbs_des.plots
 from __future__ import annotations
 
 from uavbs_des.methods import method_of
+from uavbs_des.models.config import ScenarioError
 
 #: The five paper settings (scenario file stems), in the paper's order.
 SETTINGS = ("static", "dynamic_even_rw", "dynamic_even_rwp", "dynamic_uneven_rw", "dynamic_uneven_rwp")
@@ -86,7 +87,7 @@ SHAPE_ENERGIES = ("es", "is_mozaffari", "is", "cql_centroid", "cql")
 def _paper_name(method: str) -> str | None:
     try:
         return method_of(method).paper
-    except KeyError:  # a method not registered here (a results file of a plug-in): not in the paper
+    except ScenarioError:  # a method not registered here (a results file of a plug-in): not in the paper
         return None
 
 

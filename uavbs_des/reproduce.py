@@ -43,7 +43,7 @@ from typing import Any
 
 from uavbs_des import __version__
 from uavbs_des.calibration import calibrate, calibration_markdown, write_calibration
-from uavbs_des.models.config import ScenarioError, load_scenario
+from uavbs_des.models.config import ScenarioError, load_scenario, parse_overrides
 from uavbs_des.reproduce_report import AGENT_CURVE_COLUMNS, NETWORK_CURVE_COLUMNS, curves, rewrite_table, table_text
 from uavbs_des.reproduce_tasks import (
     FULL,
@@ -100,7 +100,6 @@ def reproduce(
     t0 = time.perf_counter()
     todo = tasks(plan, scenarios)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     results = execute(todo, out, workers, scheduler, progress)
     rows = [r["row"] for r in results]
     agent_rows, net_rows = curves(todo, results)
@@ -248,8 +247,9 @@ def _reproduce(args: Any) -> int:
             print(calibration_markdown(rows), end="")
         return 0
     plan = plan_from_args(args.quick, args.runs, args.episodes, args.master_seed, args.set or [])
+    given = parse_overrides(plan.overrides)
     for key in ("learning.episodes", "learning.eval_episodes"):
-        if any(o.split("=")[0].strip() == key for o in plan.overrides):
+        if key in given:
             raise ScenarioError("--set", key, "is set by the plan: use --episodes (or --quick)")
     for setting in plan.settings:  # bad input fails before any run
         path = folder / f"{setting}.toml"

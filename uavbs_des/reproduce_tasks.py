@@ -401,7 +401,6 @@ def execute(
     if scheduler is not None and workers is not None:
         raise ScenarioError("--scheduler", None, "runs on the cluster's workers: do not give --workers too")
     runs = Path(out) / RUNS_DIR
-    runs.mkdir(parents=True, exist_ok=True)
     configs = [resolved_config(t.scenario()) for t in todo]
     jobs = [Job(i, t.seed, runs / f"{t.name}.json", lambda t=t: t) for i, t in enumerate(todo)]
     report = SweepReport("reproduce", len(jobs))
@@ -417,6 +416,7 @@ def execute(
             progress(report.skipped + done[0], len(jobs), todo[job.index])
 
     with open_executor(workers, scheduler) as (executor, capacity, lost):
+        runs.mkdir(parents=True, exist_ok=True)  # once the engine is up: a bad scheduler writes nothing
         run_jobs(
             jobs,
             executor,
