@@ -106,3 +106,27 @@ def test_the_example_script_runs(tmp_path: Path):
         [sys.executable, str(EXAMPLE), "--set", "uavs.count=0"], capture_output=True, text=True, cwd=tmp_path
     )
     assert bad.returncode == 2 and bad.stderr.startswith("error: ") and bad.stderr.count("\n") == 1
+
+
+def test_an_installed_package_provides_a_method_through_its_entry_point(monkeypatch):
+    class Plugin(M.Method):
+        label = "from a package"
+
+    class EntryPoint:
+        name = "from_package"
+
+        def load(self):
+            return Plugin
+
+    seen = []
+    monkeypatch.setattr(M, "entry_points", lambda group: seen.append(group) or [EntryPoint()])
+    monkeypatch.setattr(M, "_plugins_loaded", False)
+    try:
+        assert M.method_of("dqlsi").label == "DQLSI" and seen == []  # registered names need no look-up
+        assert isinstance(M.method_of("from_package"), Plugin) and seen == [M.ENTRY_POINT_GROUP]
+        assert Plugin.name == "from_package" and Plugin.label == "from a package"
+        with pytest.raises(ScenarioError, match="unknown method 'other'"):
+            M.method_of("other")
+        assert seen == [M.ENTRY_POINT_GROUP]  # looked up once
+    finally:
+        M.unregister_method("from_package")
