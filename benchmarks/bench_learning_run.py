@@ -3,9 +3,12 @@ the process's peak memory.
 
     python benchmarks/bench_learning_run.py [--uavs 200] [--devices 100000] [--episodes 100]
                                             [--state locality|all] [--steps 1500]
+                                            [--set KEY=VALUE ...]
 
 The swarm cases of bench_decisions.py (grid start, paper's density, half mobile, 2 km range),
-full-length episodes (the batteries end them, about 284 steps), one row per episode as it ends.
+one row per episode as it ends. Episodes end at placement under the base scenario's goal rule
+(``cap_or_plateau``); ``--set learning.goal=none`` makes them full length (the batteries end
+them, about 284 steps), the most decisions and Q states a run can make.
 """
 
 from __future__ import annotations
@@ -27,12 +30,14 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--steps", type=int, default=1500, help="most decisions per agent per episode")
     ap.add_argument("--state", choices=("locality", "all"), default="locality")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scenario override, last")
     args = ap.parse_args()
     overrides = [f"learning.episodes={args.episodes}", "learning.eval_episodes=1"]
-    overrides += scale_overrides(args.uavs, args.devices, args.steps, args.state == "locality")
+    overrides += scale_overrides(args.uavs, args.devices, args.steps, args.state == "locality") + args.set
     s = load_scenario(str(PAPER), overrides)
     policies = make_policies(s, s["seed"])
-    print(f"{args.uavs} UAVs x {args.devices} devices, {args.episodes} learning episodes, {args.state} state")
+    goal = s["learning.goal"]
+    print(f"{args.uavs} UAVs x {args.devices} devices, {args.episodes} learning episodes, {args.state} state, goal {goal}")
     print("| episode | decisions | CPU s | wall s | decisions/CPU-s | Q states | peak RSS MiB |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for ep in range(args.episodes):
