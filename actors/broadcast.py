@@ -8,6 +8,11 @@ plus uniform random delay -- delivery is a SimPy timeout with a callback, the pa
 (N - 1) x E bits. A copy that reaches a UAV no longer flying is counted lost (receiver gone),
 so that delivered + lost = sent once the episode is over.
 
+The channel holds its endpoints, as SimPy's ``BroadcastPipe`` example holds its output
+connections: a UAV attaches its :class:`Inbox` when it enters the episode
+(:meth:`BroadcastChannel.attach`) and detaches it when it leaves; a copy is written into the
+receiver's attached endpoint, and one whose receiver has none reached a UAV no longer flying.
+
 A perfect channel (no loss, no delay, no jitter, an infinite link rate, no impairment) --
 the paper's -- needs no timeout per broadcast: every copy sent at an instant is delivered by
 one shared zero-delay event of that instant, in the order sent, which is where and in which
@@ -20,43 +25,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import partial
-from typing import TYPE_CHECKING
 
 import numpy as np
 import simpy
 
-if TYPE_CHECKING:
-    from actors.world import World
-
-
-@dataclass(frozen=True)
-class BroadcastParams:
-    """Channel parameters (see the ``broadcast.*`` scenario keys).
-
-    Attributes:
-        message_bits: E, bits of one copy.
-        delay_s: Fixed one-way delay (s).
-        delay_jitter_s: Extra delay uniform in [0, jitter] per copy (s).
-        loss_probability: Loss probability of a copy (of the good state for GE).
-        loss_model: ``iid`` or ``gilbert_elliott``.
-        ge_p_good_to_bad, ge_p_bad_to_good: GE transition probabilities per copy on a link.
-        ge_loss_bad: Loss probability in the GE bad state.
-        range_m: Largest UAV-to-UAV distance of a link (m).
-        link_rate_bps: Link rate (bit/s); each copy is delayed E / rate more (serialisation).
-        period_steps: An agent broadcasts at every k-th of its decisions.
-    """
-
-    message_bits: int
-    delay_s: float = 0.0
-    delay_jitter_s: float = 0.0
-    loss_probability: float = 0.0
-    loss_model: str = "iid"
-    ge_p_good_to_bad: float = 0.05
-    ge_p_bad_to_good: float = 0.5
-    ge_loss_bad: float = 1.0
-    range_m: float = math.inf
-    link_rate_bps: float = math.inf
-    period_steps: int = 1
+from actors.ports import ChannelWorld, Endpoint
+from uavbs_des.models.params import BroadcastParams
 
 
 @dataclass(frozen=True)
@@ -122,12 +96,15 @@ class BroadcastChannel:
             UAV no longer flying) or in_flight_at_end (the episode ended first).
     """
 
-    def __init__(self, world: World, params: BroadcastParams, rng: np.random.Generator, trace: bool = False) -> None:
+    def __init__(
+        self, world: ChannelWorld, params: BroadcastParams, rng: np.random.Generator, trace: bool = False
+    ) -> None:
         self.world = world
         self.env: simpy.Environment = world.env
         self.p = params
         self.rng = rng
         n = world.n_uavs
+        self._endpoints: list[Endpoint | None] = [None] * n  # the inbox of each UAV flying
         self.sent = np.zeros(n, dtype=np.int64)
         self.delivered = np.zeros(n, dtype=np.int64)
         self.lost = np.zeros(n, dtype=np.int64)
@@ -142,6 +119,14 @@ class BroadcastChannel:
         self._perfect = self._is_perfect(params)
         self._due: list[tuple] = []  # (sender, receivers, score, sent_s, step) of the pending event
         self._due_event: simpy.Event | None = None
+
+    def attach(self, j: int, endpoint: Endpoint) -> None:
+        """UAV ``j`` enters: copies sent to it are written into ``endpoint`` from now on."""
+        self._endpoints[j] = endpoint
+
+    def detach(self, j: int) -> None:
+        """UAV ``j`` leaves: copies that reach it from now on count as lost (receiver gone)."""
+        self._endpoints[j] = None
 
     @staticmethod
     def _is_perfect(p: BroadcastParams) -> bool:
@@ -229,9 +214,9 @@ class BroadcastChannel:
         if self.trace is not None and ev is not None:
             del self._in_flight[ev]
         for r in receivers:
-            uav = self.world.uavs[r]
-            if uav.active:
-                uav.inbox.receive(sender, score, sent_s)
+            endpoint = self._endpoints[r]
+            if endpoint is not None:
+                endpoint.receive(sender, score, sent_s)
                 self.delivered[sender] += 1
                 self._log(sent_s, sender, r, step, "delivered", self.env.now)
             else:

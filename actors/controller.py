@@ -57,18 +57,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import simpy
 
+from actors.ports import ControllerWorld
 from actors.timing import Late
-from actors.world import q_learner, state_space
 from uavbs_des.models import baselines as B
 from uavbs_des.models.channel import RadioParams
-from uavbs_des.models.config import Scenario, ScenarioError
+from uavbs_des.models.config import ScenarioError
+from uavbs_des.models.params import BaselineParams, Params, q_learner, state_space
 from uavbs_des.models.policy import STATIONARY, Observation
 from uavbs_des.models.qlearning import DQLSIPolicy
 from uavbs_des.models.streams import stream
 
 if TYPE_CHECKING:
     from actors.uav import AgentRecord
-    from actors.world import World
 
 
 # --- the control link ---------------------------------------------------------------------
@@ -95,15 +95,15 @@ class ControlParams:
     loss_probability: float
 
 
-def control_params(s: Scenario) -> ControlParams:
-    """The control link of a scenario."""
+def control_params(b: BaselineParams) -> ControlParams:
+    """The control link of a scenario's ``baselines.*`` parameters."""
     return ControlParams(
-        scan_period_s=s["baselines.scan_period_s"],
-        scan_bits_per_device=s["baselines.scan_bits_per_device"],
-        command_bits=s["baselines.command_bits"],
-        report_bits=s["baselines.report_bits"],
-        delay_s=s["baselines.link_delay_s"],
-        loss_probability=s["baselines.link_loss_probability"],
+        scan_period_s=b.scan_period_s,
+        scan_bits_per_device=b.scan_bits_per_device,
+        command_bits=b.command_bits,
+        report_bits=b.report_bits,
+        delay_s=b.link_delay_s,
+        loss_probability=b.link_loss_probability,
     )
 
 
@@ -196,34 +196,36 @@ class Team:
     """The UAV policies of one baseline in one run, and what they share across its episodes.
 
     Args:
-        scenario: The validated scenario.
+        config: The scenario's typed parameters.
         seed: The run seed.
         n_slots: Number of UAV slots (one policy each).
+
+    Attributes:
+        config: The scenario's typed parameters (:class:`uavbs_des.models.params.Params`).
+        params: The control link's parameters.
     """
 
-    def __init__(self, scenario: Scenario, seed: int, n_slots: int) -> None:
-        s = scenario
-        self.scenario, self.seed, self.method = s, seed, s["method"]
+    def __init__(self, config: Params, seed: int, n_slots: int) -> None:
+        c = config
+        self.config, self.seed, self.method = c, seed, c.method
         self.n_slots = n_slots
-        self.params = control_params(s)
+        self.params = control_params(c.baselines)
         #: Whether UAVs hold at their goals (``learning.goal`` is not "none").
-        self.goals = s["learning.goal"] != "none"
+        self.goals = c.learning.goal != "none"
         #: The UAVs' moves: horizontal and vertical step (m), corners of the flight box (m).
-        self.steps_m = (s["uavs.step_m"], s["uavs.vertical_step_m"])
-        self.lower_m = np.array([0.0, 0.0, s["uavs.altitude_min_m"]])
-        self.upper_m = np.array([s["area.width_m"], s["area.height_m"], s["uavs.altitude_max_m"]])
+        self.steps_m = (c.uavs.step_m, c.uavs.vertical_step_m)
+        self.lower_m = np.array([0.0, 0.0, c.uavs.altitude_min_m])
+        self.upper_m = np.array([c.area.width_m, c.area.height_m, c.uavs.altitude_max_m])
         self.policies: list[CommandedPolicy] = []
-        self.world: World | None = None
+        self.world: ControllerWorld | None = None
         self.controller: Controller | None = None
         self.episode = -1
         self.learning = True
         self.controllers: list[Controller] = []
         self.es: ESState | None = None
         if self.method == "es":
-            cand = B.es_candidates(
-                s["area.width_m"], s["area.height_m"], s["baselines.es_grid"], s["uavs.altitude_min_m"]
-            )
-            combos = B.es_combinations(len(cand), s["uavs.count"])
+            cand = B.es_candidates(c.area.width_m, c.area.height_m, c.baselines.es_grid, c.uavs.altitude_min_m)
+            combos = B.es_combinations(len(cand), c.uavs.count)
             self.es = ESState(cand, combos, np.zeros(len(combos), bool), np.full(len(combos), -1, np.int64))
 
     def begin_episode(self, episode: int, learning: bool) -> None:
@@ -233,7 +235,7 @@ class Team:
         """The action that brings a UAV at ``position_m`` closest to ``target_m`` (m)."""
         return B.step_toward(position_m, target_m, *self.steps_m, self.lower_m, self.upper_m)
 
-    def join(self, world: World) -> Controller:
+    def join(self, world: ControllerWorld) -> Controller:
         """Start this episode's controller in ``world`` (once, whichever policy asks first)."""
         if self.world is not world:
             self.world = world
@@ -277,7 +279,7 @@ class CommandedPolicy:
 
     def __init__(self, team: Team, index: int) -> None:
         self.team, self.index = team, index
-        self.period_s = team.scenario["uavs.decision_period_s"]
+        self.period_s = team.config.uavs.decision_period_s
         self._reset()
 
     def _reset(self) -> None:
@@ -293,7 +295,7 @@ class CommandedPolicy:
         self._reset()
         self.team.begin_episode(episode, learning)
 
-    def join_world(self, world: World) -> Controller:
+    def join_world(self, world: ControllerWorld) -> Controller:
         """Called by the world at its start: the team's controller joins the episode."""
         return self.team.join(world)
 
@@ -460,7 +462,7 @@ class Controller:
 
     scans = True
 
-    def __init__(self, world: World, team: Team) -> None:
+    def __init__(self, world: ControllerWorld, team: Team) -> None:
         self.world, self.team, self.env = world, team, world.env
         self.p = team.params
         self.episode, self.learning = team.episode, team.learning
@@ -556,7 +558,7 @@ class ESController(Controller):
 
     scans = False
 
-    def __init__(self, world: World, team: Team) -> None:
+    def __init__(self, world: ControllerWorld, team: Team) -> None:
         super().__init__(world, team)
         self.es: ESState = team.es
         self.mode = "start"
@@ -567,7 +569,7 @@ class ESController(Controller):
 
     def on_reports(self, j: int, rep: Report) -> None:
         live = self.live()
-        n = self.team.scenario["uavs.count"]
+        n = self.team.config.uavs.count
         if self.mode == "start":
             if not self.reported(live):
                 return
@@ -628,7 +630,7 @@ class ESController(Controller):
 class ISController(Controller):
     """Iterative search: association + location updates at the scans until no improvement."""
 
-    def __init__(self, world: World, team: Team) -> None:
+    def __init__(self, world: ControllerWorld, team: Team) -> None:
         super().__init__(world, team)
         self.done = False
         self.best_value = -1
@@ -637,7 +639,7 @@ class ISController(Controller):
         self.iterations = 0
         self.values: list[int] = []
         self.end: tuple[float, float] | None = None  # (time_s, search energy J)
-        self.altitude_m = team.scenario["uavs.altitude_min_m"]
+        self.altitude_m = team.config.uavs.altitude_min_m
 
     def on_scan(self, xy: np.ndarray, time_s: float) -> None:
         if self.done:
@@ -691,7 +693,7 @@ class ISController(Controller):
 class CQLController(Controller):
     """CQL: k-means clusters at every scan, one per live UAV, sent to the UAVs."""
 
-    def __init__(self, world: World, team: Team) -> None:
+    def __init__(self, world: ControllerWorld, team: Team) -> None:
         super().__init__(world, team)
         self.pending: tuple[np.ndarray, float] | None = None
         self.rng = stream(team.seed, "controller", "kmeans", world.episode)
@@ -763,10 +765,10 @@ class MozaffariController(Controller):
         placed: (time_s, energy J of all UAVs) when every flying UAV had first reached its stop.
     """
 
-    def __init__(self, world: World, team: Team) -> None:
+    def __init__(self, world: ControllerWorld, team: Team) -> None:
         super().__init__(world, team)
-        s = team.scenario
-        lo, hi, dz = s["uavs.altitude_min_m"], s["uavs.altitude_max_m"], s["uavs.vertical_step_m"]
+        u = team.config.uavs
+        lo, hi, dz = u.altitude_min_m, u.altitude_max_m, u.vertical_step_m
         # The one-dimensional altitude search of Eq. 42, over the altitudes a UAV can hold.
         levels = np.arange(lo, hi + 1e-9, dz) if dz > 0 else np.array([lo])
         self.uplink = B.uplink_params(self.radio, tuple(levels.tolist()))
@@ -825,12 +827,12 @@ _CONTROLLERS: dict[str, type[Controller]] = {
 # --- the factory --------------------------------------------------------------------------
 
 
-def make_baseline_policies(scenario: Scenario, seed: int, n_slots: int | None = None) -> list[CommandedPolicy]:
+def make_baseline_policies(params: Params, seed: int, n_slots: int | None = None) -> list[CommandedPolicy]:
     """The UAV policies of the scenario's baseline (``method`` cql, is, es, is_mozaffari or
     cql_centroid), sharing a team.
 
     Args:
-        scenario: The validated scenario.
+        params: The scenario's typed parameters (``scenario.params``).
         seed: The run seed.
         n_slots: UAV slots (default ``uavs.count``).
 
@@ -838,42 +840,41 @@ def make_baseline_policies(scenario: Scenario, seed: int, n_slots: int | None = 
         ScenarioError: The method needs an extra that is not installed, or the scenario does
             not fit it.
     """
-    s = scenario
-    method = s["method"]
-    n = s["uavs.count"] if n_slots is None else n_slots
+    p = params
+    method = p.method
+    n = p.uavs.count if n_slots is None else n_slots
     if method not in _CONTROLLERS:
-        raise ScenarioError(s.source, "method", f"{method!r} is not a baseline")
+        raise ScenarioError(p.source, "method", f"{method!r} is not a baseline")
     if method == "cql":
         try:
             B.need_sklearn()
         except B.MissingExtra as e:
-            raise ScenarioError(s.source, "method", f"cql {e}") from None
+            raise ScenarioError(p.source, "method", f"cql {e}") from None
     if method == "is_mozaffari":
         try:
             B.need_scipy()
         except B.MissingExtra as e:
-            raise ScenarioError(s.source, "method", f"is_mozaffari {e}") from None
+            raise ScenarioError(p.source, "method", f"is_mozaffari {e}") from None
     if method == "es":
-        if n != s["uavs.count"]:
-            raise ScenarioError(s.source, "method", "es sweeps a fixed fleet: uav_join events are not supported")
-        if s["uavs.count"] > s["baselines.es_grid"] ** 2:
-            raise ScenarioError(s.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
-    team = Team(s, seed, n)
+        if n != p.uavs.count:
+            raise ScenarioError(p.source, "method", "es sweeps a fixed fleet: uav_join events are not supported")
+        if p.uavs.count > p.baselines.es_grid**2:
+            raise ScenarioError(p.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
+    team = Team(p, seed, n)
     if method == "cql":
-        space = state_space(s, neighbour_distances=False)
+        space = state_space(p, neighbour_distances=False)
         team.policies = [
             CQLPolicy(
                 team,
                 j,
-                q_learner(s, seed, j, space),
+                q_learner(p, seed, j, space),
             )
             for j in range(n)
         ]
     elif method == "cql_centroid":
-        space = B.centroid_space(
-            s["uavs.step_m"], s["uavs.altitude_min_m"], s["uavs.altitude_max_m"], s["learning.altitude_levels"]
-        )
-        team.policies = [CQLCentroidPolicy(team, j, q_learner(s, seed, j, space)) for j in range(n)]
+        u = p.uavs
+        space = B.centroid_space(u.step_m, u.altitude_min_m, u.altitude_max_m, p.learning.altitude_levels)
+        team.policies = [CQLCentroidPolicy(team, j, q_learner(p, seed, j, space)) for j in range(n)]
     else:
         team.policies = [CommandedPolicy(team, j) for j in range(n)]
     return team.policies

@@ -11,30 +11,11 @@ Random-waypoint devices have legs of their own lengths and a process each.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import simpy
 
 from uavbs_des.models import mobility as mob
-
-
-@dataclass(frozen=True)
-class MobilityParams:
-    """Parameters of the device mobility models (see :mod:`uavbs_des.models.mobility`).
-
-    Attributes:
-        model: ``random_walk`` or ``random_waypoint``.
-        speed_min_mps, speed_max_mps: Speed range (m/s).
-        leg_s: Duration of a random-walk leg (s).
-        pause_max_s: Longest random-waypoint pause (s).
-    """
-
-    model: str
-    speed_min_mps: float
-    speed_max_mps: float
-    leg_s: float
-    pause_max_s: float
+from uavbs_des.models.params import MobilityParams
 
 
 class DeviceField:

@@ -13,30 +13,22 @@ Every firing is logged (episode, phase, time, event, type, target, effect).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import simpy
 
 from actors.battery import Battery
 from actors.broadcast import Impairment, Inbox
-from actors.devices import MobilityParams
+from actors.ports import EventsWorld, UAVWorld
 from actors.uav import AgentRecord
-from uavbs_des.models.config import Scenario
 from uavbs_des.models.event_types import Event
+from uavbs_des.models.params import Params
 from uavbs_des.models.policy import Policy
 from uavbs_des.models.streams import stream
 
-if TYPE_CHECKING:
-    from actors.world import World
-
 #: Columns of an event log row.
 EVENT_COLUMNS = ("episode", "phase", "time_s", "event", "type", "target", "effect")
-
-
-def episode_phase(scenario: Scenario, episode: int) -> str:
-    """``learn`` for the run's learning episodes, ``eval`` for the evaluation ones after them."""
-    return "learn" if episode < scenario["learning.episodes"] else "eval"
 
 
 class UAVSlot:
@@ -57,7 +49,7 @@ class UAVSlot:
         process: None: no SimPy process until it joins.
     """
 
-    def __init__(self, world: World, index: int, policy: Policy, battery: Battery) -> None:
+    def __init__(self, world: UAVWorld, index: int, policy: Policy, battery: Battery) -> None:
         self.world = world
         self.env = world.env
         self.index = index
@@ -83,14 +75,15 @@ class EventWorld:
     """The world as an event's ``fire`` sees it, for one firing.
 
     Attributes:
-        world: The :class:`actors.world.World` (its public hooks: ``association()``,
-            ``scores()``, ``uav_xyz_now()``, ``active_mask()``, ``neighbour_graph()``).
+        world: The :class:`actors.world.World` (seen as :class:`actors.ports.EventsWorld`; its
+            public hooks: ``association()``, ``scores()``, ``uav_xyz_now()``, ``active_mask()``,
+            ``neighbour_graph()``).
         event: The event firing.
         firing: 0 for its first firing in this episode, 1 for the next (rate events), ...
         rng: This firing's own stream, ``stream(seed, "event", k, episode, "fire", firing)``.
     """
 
-    def __init__(self, world: World, event: Event, firing: int) -> None:
+    def __init__(self, world: EventsWorld, event: Event, firing: int) -> None:
         self.world = world
         self.event = event
         self.firing = firing
@@ -110,11 +103,12 @@ class EventWorld:
     @property
     def phase(self) -> str:
         """``learn`` or ``eval``."""
-        return episode_phase(self.world.scenario, self.world.episode)
+        return self.world.params.learning.phase(self.world.episode)
 
     @property
-    def scenario(self) -> Scenario:
-        return self.world.scenario
+    def params(self) -> Params:
+        """The scenario's typed parameters (:class:`uavbs_des.models.params.Params`)."""
+        return self.world.params
 
     @property
     def width_m(self) -> float:
@@ -199,14 +193,7 @@ class EventWorld:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         if mobility is None:
             return self.world.devices.add(xy)
-        s = self.world.scenario
-        params = MobilityParams(
-            model=mobility,
-            speed_min_mps=s["devices.speed_min_mps"],
-            speed_max_mps=s["devices.speed_max_mps"],
-            leg_s=s["devices.leg_s"],
-            pause_max_s=s["devices.pause_max_s"],
-        )
+        params = self.world.params.devices.mobility_params(mobility)
         rngs = [self.stream("device", i) for i in range(len(xy))]
         return self.world.devices.add(xy, params, rngs)
 
@@ -230,11 +217,11 @@ class EventRunner:
         rows: One dict per log row, keys :data:`EVENT_COLUMNS`, in firing order.
     """
 
-    def __init__(self, world: World, events: list[Event]) -> None:
+    def __init__(self, world: EventsWorld, events: list[Event]) -> None:
         self.world = world
         self.env = world.env
         self.rows: list[dict[str, Any]] = []
-        phase = episode_phase(world.scenario, world.episode)
+        phase = world.params.learning.phase(world.episode)
         for ev in events:
             if ev.timing.applies(world.episode, phase):
                 self.env.process(self._at(ev) if ev.timing.at_s is not None else self._poisson(ev))
@@ -258,7 +245,7 @@ class EventRunner:
     def fire(self, ev: Event, firing: int) -> None:
         """Fire ``ev`` now and log what it did."""
         before = len(self.rows)
-        phase = episode_phase(self.world.scenario, self.world.episode)
+        phase = self.world.params.learning.phase(self.world.episode)
 
         def log(target: str, effect: str) -> None:
             self.rows.append(

@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
+from actors.ports import MonitorWorld
 from actors.timing import LAST, Late
 from uavbs_des.models.channel import area_covered_km2, coverage_grid
 from uavbs_des.models.metrics import connected_fraction, jain_fairness
-
-if TYPE_CHECKING:
-    from actors.world import World
 
 
 @dataclass
@@ -33,7 +30,7 @@ class Monitor:
     ``uav_join`` event counts from its join on).
     """
 
-    def __init__(self, world: World, period_s: float, area_cell_m: float) -> None:
+    def __init__(self, world: MonitorWorld, period_s: float, area_cell_m: float) -> None:
         self.world = world
         self.period_s = period_s
         self.area_cell_m = area_cell_m

@@ -12,14 +12,12 @@ recorded episode is the same episode as an unrecorded one.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from actors.ports import RecorderWorld
 from actors.timing import LAST, Late
-
-if TYPE_CHECKING:
-    from actors.world import World
 
 
 @dataclass(frozen=True)
@@ -70,7 +68,7 @@ class Recorder:
         snapshots: The snapshots, in time order.
     """
 
-    def __init__(self, world: World, period_s: float, max_snapshots: int | None = None) -> None:
+    def __init__(self, world: RecorderWorld, period_s: float, max_snapshots: int | None = None) -> None:
         if not period_s > 0:
             raise ValueError("period_s must be > 0")
         self.world = world

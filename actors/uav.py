@@ -23,19 +23,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 import simpy
 
 from actors.battery import Battery
 from actors.broadcast import Inbox
+from actors.ports import UAVWorld
 from actors.timing import Late
 from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
 from uavbs_des.models.reward import comparable_local_totals, dqlsi_reward, flying_scores
-
-if TYPE_CHECKING:
-    from actors.world import World
 
 _KILL = "kill"
 _BATTERY_CHANGED = "battery_changed"
@@ -111,14 +108,15 @@ class UAV:
     """One UAV-BS agent of an episode.
 
     Args:
-        world: The episode it belongs to.
+        world: The episode it belongs to (:class:`actors.world.World`, seen as
+            :class:`actors.ports.UAVWorld`).
         index: Its index (0-based).
         policy: Its decision maker (kept across episodes by the caller).
         battery: Its battery.
         start_delay_s: Delay (s) before its first decision.
     """
 
-    def __init__(self, world: World, index: int, policy: Policy, battery: Battery, start_delay_s: float) -> None:
+    def __init__(self, world: UAVWorld, index: int, policy: Policy, battery: Battery, start_delay_s: float) -> None:
         self.world = world
         self.env: simpy.Environment = world.env
         self.index = index
@@ -126,6 +124,7 @@ class UAV:
         self.battery = battery
         self.start_delay_s = start_delay_s
         self.inbox = Inbox(world.n_uavs)
+        world.channel.attach(index, self.inbox)  # the channel delivers into it while it flies
         self.record = AgentRecord()
         self.active = True
         self.at_goal = False
@@ -304,6 +303,7 @@ class UAV:
         if math.isnan(self.record.energy_to_goal_j):
             self.record.energy_to_goal_j = self.record.energy_j
         self.active = False
+        self.world.channel.detach(self.index)
         self._flying = False
         self.record.death_s = death_s
         self.record.death_cause = cause

@@ -15,128 +15,32 @@ import numpy as np
 import simpy
 
 from actors.battery import Battery
-from actors.broadcast import BroadcastChannel, BroadcastParams
-from actors.devices import DeviceField, MobilityParams
+from actors.broadcast import BroadcastChannel
+from actors.devices import DeviceField
 from actors.events import EventRunner, UAVSlot
 from actors.monitor import Monitor
 from actors.uav import UAV
-from uavbs_des.models.channel import RadioParams, associate, connection_scores
-from uavbs_des.models.config import Scenario
-from uavbs_des.models.energy import RotorcraftParams, propulsion_power
-from uavbs_des.models.event_types import build_events, uav_slots
-from uavbs_des.models.goal import GoalRule, make_goal
-from uavbs_des.models.placement import place_devices
+from uavbs_des.models.channel import associate, connection_scores
+from uavbs_des.models.energy import propulsion_power
+from uavbs_des.models.event_types import make_events
+from uavbs_des.models.params import Params, initial_devices, start_positions
 from uavbs_des.models.policy import Policy
-from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
 from uavbs_des.models.streams import stream, streams
-
-
-def radio_params(s: Scenario) -> RadioParams:
-    """The radio model of a scenario."""
-    return RadioParams(
-        tx_power_w=s["channel.tx_power_w"],
-        attenuation_db=s["channel.attenuation_db"],
-        path_loss_exponent=s["channel.path_loss_exponent"],
-        noise_w=10.0 ** (s["channel.noise_dbm"] / 10.0) / 1000.0,
-        sinr_threshold_db=s["channel.sinr_threshold_db"],
-        max_devices=s["uavs.max_devices"],
-    )
-
-
-def state_space(s: Scenario, neighbour_distances: bool = True) -> StateSpace:
-    """The discretisation of a Q-learner's state (DQLSI's; CQL's drops the neighbour distances)."""
-    return StateSpace(
-        width_m=s["area.width_m"],
-        height_m=s["area.height_m"],
-        cell_m=s["learning.cell_m"],
-        altitude_min_m=s["uavs.altitude_min_m"],
-        altitude_max_m=s["uavs.altitude_max_m"],
-        altitude_levels=s["learning.altitude_levels"],
-        distance_edges_m=tuple(s["learning.distance_edges_m"]),
-        neighbours=neighbour_distances,
-        neighbour_state=s["learning.neighbour_state"],
-        locality_m=s["broadcast.range_m"],
-        locality_count_max=s["learning.locality_count_max"],
-    )
-
-
-def q_learner(s: Scenario, seed: int, j: int, space: StateSpace) -> DQLSIPolicy:
-    """The Q-learner of UAV ``j`` (DQLSI's; CQL's with a position-only ``space``), own stream."""
-    return DQLSIPolicy(
-        space,
-        stream(seed, "uav", j, "policy"),
-        learning_rate=s["learning.learning_rate"],
-        discount=s["learning.discount"],
-        episodes=s["learning.episodes"],
-        schedule=s["learning.epsilon_schedule"],
-        epsilon_start=s["learning.epsilon_start"],
-        epsilon_end=s["learning.epsilon_end"],
-        goal=goal_rule(s),
-    )
-
-
-def goal_rule(s: Scenario) -> GoalRule:
-    """A fresh goal rule of the scenario's ``learning.goal`` (one per agent: rules keep state)."""
-    return make_goal(s["learning.goal"], s["uavs.max_devices"], s["learning.goal_patience_steps"])
-
-
-def rotor_params(s: Scenario) -> RotorcraftParams:
-    """The propulsion model of a scenario."""
-    return RotorcraftParams(**{f: s[f"energy.{f}"] for f in RotorcraftParams.__dataclass_fields__})
-
-
-def broadcast_params(s: Scenario) -> BroadcastParams:
-    """The channel model of a scenario."""
-    return BroadcastParams(**{f: s[f"broadcast.{f}"] for f in BroadcastParams.__dataclass_fields__})
-
-
-def mobility_params(s: Scenario) -> MobilityParams:
-    return MobilityParams(
-        model=s["devices.mobility"],
-        speed_min_mps=s["devices.speed_min_mps"],
-        speed_max_mps=s["devices.speed_max_mps"],
-        leg_s=s["devices.leg_s"],
-        pause_max_s=s["devices.pause_max_s"],
-    )
-
-
-def start_positions(s: Scenario) -> np.ndarray:
-    """Start (x, y, h) of every UAV (m): the scenario's, then evenly spaced on the south border."""
-    n = s["uavs.count"]
-    given = s["uavs.start_positions_m"][:n]
-    spread = [[(j + 0.5) * s["area.width_m"] / n, 0.0, s["uavs.altitude_min_m"]] for j in range(len(given), n)]
-    return np.array(given + spread, dtype=float).reshape(n, 3)
-
-
-def initial_devices(s: Scenario, seed: int, episode: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(static, mobile) initial device positions (m): the same in every episode of a run, or a
-    new layout in each ``episode`` with ``devices.fresh_layout_each_episode``."""
-    n_static, n_mobile = s["devices.static"], s["devices.mobile"]
-    key = ("placement", episode) if s["devices.fresh_layout_each_episode"] else ("placement",)
-    xy = place_devices(
-        stream(seed, *key),
-        n_static + n_mobile,
-        s["area.width_m"],
-        s["area.height_m"],
-        s["devices.placement"],
-        s["devices.quadrant_weights"],
-        s["devices.clusters"],
-        s["devices.cluster_sigma_m"],
-    )
-    return xy[:n_static], xy[n_static:]
 
 
 class World:
     """The actors of one episode.
 
     Args:
-        scenario: The validated scenario.
+        params: The scenario's typed parameters (``scenario.params``,
+            :class:`uavbs_des.models.params.Params`).
         seed: The run seed; every actor's stream is derived from (seed, its key, episode).
         episode: Index of the episode in the run.
         policies: One policy per UAV, kept by the caller across episodes.
         trace_messages: Keep a trace of every message copy.
 
     Attributes:
+        params: The typed parameters it was built from.
         env: The SimPy environment (time in s).
         uavs: The UAV actors.
         devices: The ground devices.
@@ -148,6 +52,7 @@ class World:
             which get an index after the ``uavs.count`` UAVs, a :class:`actors.events.UAVSlot`
             in ``uavs`` and no process until they join (:meth:`join_uav`).
         done: Fires when every UAV that entered has left or reached its goal.
+        finished: Whether :meth:`finish` has ended the episode (the channel is closed).
         at_goal: Which UAVs have reached their goal (and hold).
         placement: The network at placement -- the instant every flying UAV had reached its
             goal -- as ``{time_s, connected_fraction, fairness, area_km2, energy_j,
@@ -158,33 +63,32 @@ class World:
 
     def __init__(
         self,
-        scenario: Scenario,
+        params: Params,
         seed: int,
         episode: int,
         policies: Sequence[Policy],
         trace_messages: bool = False,
     ) -> None:
-        s = scenario
-        self.scenario, self.seed, self.episode = s, seed, episode
+        p = params
+        self.params, self.seed, self.episode = p, seed, episode
         self.env = simpy.Environment()
-        self.events = build_events(s)
-        self.n_uavs = uav_slots(s)  # uavs.count, plus a slot per uav_join
+        self.events = make_events(p.events, p.uavs.count)
+        self.n_uavs = p.n_slots  # uavs.count, plus a slot per uav_join
         if len(policies) != self.n_uavs:
             raise ValueError(f"need {self.n_uavs} policies, got {len(policies)}")
-        self.width_m, self.height_m = s["area.width_m"], s["area.height_m"]
-        self.lower = np.array([0.0, 0.0, s["uavs.altitude_min_m"]])
-        self.upper = np.array([self.width_m, self.height_m, s["uavs.altitude_max_m"]])
-        self.horizontal_step_m = s["uavs.step_m"]
-        self.vertical_step_m = s["uavs.vertical_step_m"]
-        self.speed_mps = s["uavs.speed_mps"]
-        self.decision_period_s = s["uavs.decision_period_s"]
-        self.max_steps = s["learning.max_steps"]
-        self.max_age_s = s["broadcast.max_age_s"]
-        self.average_energy_term = s["learning.energy_term"] == "average"
-        self.radio = radio_params(s)
-        rotor = rotor_params(s)
-        self.power_move_w = float(propulsion_power(self.speed_mps, rotor))
-        self.power_hover_w = float(propulsion_power(0.0, rotor))
+        self.width_m, self.height_m = p.area.width_m, p.area.height_m
+        self.lower = np.array([0.0, 0.0, p.uavs.altitude_min_m])
+        self.upper = np.array([self.width_m, self.height_m, p.uavs.altitude_max_m])
+        self.horizontal_step_m = p.uavs.step_m
+        self.vertical_step_m = p.uavs.vertical_step_m
+        self.speed_mps = p.uavs.speed_mps
+        self.decision_period_s = p.uavs.decision_period_s
+        self.max_steps = p.learning.max_steps
+        self.max_age_s = p.broadcast.max_age_s
+        self.average_energy_term = p.learning.energy_term == "average"
+        self.radio = p.radio
+        self.power_move_w = float(propulsion_power(self.speed_mps, p.energy))
+        self.power_hover_w = float(propulsion_power(0.0, p.energy))
         self.version = 0
         self.deaths: list[tuple[int, float, str]] = []
         self._assoc_key: tuple[float, int, int] | None = None
@@ -197,14 +101,14 @@ class World:
 
         # UAV legs: from p0 at time t0, constant velocity until t_stop, then still.
         # The slots of uav_join events wait at the lower corner, not flying, until they join.
-        self._uav_p0 = np.vstack([start_positions(s), np.tile(self.lower, (self.n_uavs - s["uavs.count"], 1))])
+        self._uav_p0 = np.vstack([start_positions(p), np.tile(self.lower, (self.n_uavs - p.uavs.count, 1))])
         self._uav_vel = np.zeros((self.n_uavs, 3))
         self._uav_t0 = np.zeros(self.n_uavs)
         self._uav_t_stop = np.zeros(self.n_uavs)
         self._uav_p1 = self._uav_p0.copy()  # where the current leg ends
         self._xyz_t: float | None = None
         self._xyz = self._uav_p0
-        self.active = np.arange(self.n_uavs) < s["uavs.count"]
+        self.active = np.arange(self.n_uavs) < p.uavs.count
         self.entered = self.active.copy()
         self.at_goal = np.zeros(self.n_uavs, dtype=bool)
         self.placement: dict[str, float] | None = None
@@ -212,36 +116,52 @@ class World:
         self.others = ~np.eye(self.n_uavs, dtype=bool)
 
         self.devices = DeviceField(self.env, self.width_m, self.height_m)
-        static_xy, mobile_xy = initial_devices(s, seed, episode)
+        static_xy, mobile_xy = initial_devices(p, seed, episode)
         self.devices.add(static_xy)
         if len(mobile_xy):
             rngs = streams(seed, ("device",), range(len(mobile_xy)), ("mobility", episode))
-            self.devices.add(mobile_xy, mobility_params(s), rngs)
+            self.devices.add(mobile_xy, p.devices.mobility_params(), rngs)
 
-        self.channel = BroadcastChannel(self, broadcast_params(s), stream(seed, "channel", episode), trace_messages)
-        jitter = s["uavs.start_jitter_s"]
+        self.channel = BroadcastChannel(self, p.broadcast, stream(seed, "channel", episode), trace_messages)
+        jitter = p.uavs.start_jitter_s
         self.uavs: list[UAV | UAVSlot] = []
-        for j in range(s["uavs.count"]):
+        for j in range(p.uavs.count):
             delay = jitter * stream(seed, "uav", j, "start", episode).random() if jitter > 0 else 0.0
-            self.uavs.append(UAV(self, j, policies[j], Battery(s["uavs.battery_j"]), delay))
-        for j in range(s["uavs.count"], self.n_uavs):
-            self.uavs.append(UAVSlot(self, j, policies[j], Battery(s["uavs.battery_j"])))
-        self.monitor = Monitor(self, s["metrics.sample_period_s"], s["metrics.area_cell_m"])
+            self.uavs.append(UAV(self, j, policies[j], Battery(p.uavs.battery_j), delay))
+        for j in range(p.uavs.count, self.n_uavs):
+            self.uavs.append(UAVSlot(self, j, policies[j], Battery(p.uavs.battery_j)))
+        self.monitor = Monitor(self, p.metrics.sample_period_s, p.metrics.area_cell_m)
         # A baseline's policies start their central controller in the episode (actors/controller.py).
         joined = [p.join_world(self) for p in policies if hasattr(p, "join_world")]
         self.controller = joined[0] if joined else None
         # As simpy.AllOf over the UAV processes, but also waiting for the UAVs that join.
         self.done = self.env.event()
-        for u in self.uavs[: s["uavs.count"]]:
+        self.finished = False
+        for u in self.uavs[: p.uavs.count]:
             u.process.callbacks.append(self._uav_ended)
         self.event_runner = EventRunner(self, self.events)
 
     # --- running ------------------------------------------------------------------------
 
     def run(self) -> None:
-        """Run the episode until every UAV has left (died or made its last step)."""
+        """Run the episode until every UAV has left (died or made its last step) or holds at its
+        goal, and finish it (:meth:`finish`)."""
         self.env.run(until=self.done)
+        self.finish()
+
+    def finish(self) -> None:
+        """End the episode, the one way every driver does (``run``, the PettingZoo env).
+
+        Processes what is left until :attr:`done` has been processed (nothing, after
+        :meth:`run`), then closes the channel: the copies still in flight can reach nobody and
+        count as lost. Calling it again does nothing.
+        """
+        if self.finished:
+            return
+        while not self.done.processed:
+            self.env.step()
         self.channel.close()
+        self.finished = True
 
     def run_until(self, time_s: float) -> None:
         """Advance the episode to ``time_s`` (s), for stepping it from outside."""

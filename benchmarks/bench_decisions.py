@@ -123,7 +123,7 @@ def des(scenario) -> dict:
         for p in policies:
             p.begin_episode(ep, ep < n_learn)
         t = time.process_time()
-        world = World(scenario, seed, ep, policies, scenario["output.trace_messages"])
+        world = World(scenario.params, seed, ep, policies, scenario["output.trace_messages"])
         setup += time.process_time() - t
         world.run()
         decisions += sum(u.record.steps for u in world.uavs)
@@ -136,23 +136,23 @@ def plain_loop(scenario) -> dict:
     """The same work as a synchronous loop; returns the decisions made."""
     import numpy as np
 
-    from actors.world import initial_devices, radio_params, rotor_params, start_positions
     from uavbs_des.models.channel import area_covered_km2, associate, connection_scores, coverage_grid
     from uavbs_des.models.energy import propulsion_power
     from uavbs_des.models.metrics import connected_fraction, jain_fairness
+    from uavbs_des.models.params import initial_devices, start_positions
     from uavbs_des.models.policy import ACTION_UNIT
     from uavbs_des.models.reward import dqlsi_reward
     from uavbs_des.models.streams import stream
     from uavbs_des.run import make_policies
 
     s, seed = scenario, scenario["seed"]
-    radio, rotor = radio_params(s), rotor_params(s)
+    radio, rotor = s.params.radio, s.params.energy
     p_move, p_hover = float(propulsion_power(s["uavs.speed_mps"], rotor)), float(propulsion_power(0.0, rotor))
     n = s["uavs.count"]
     lower = np.array([0.0, 0.0, s["uavs.altitude_min_m"]])
     upper = np.array([s["area.width_m"], s["area.height_m"], s["uavs.altitude_max_m"]])
     size = upper[:2]
-    static_xy, mobile_xy = initial_devices(s, seed)
+    static_xy, mobile_xy = initial_devices(s.params, seed)
     policies = make_policies(s, seed)
     grid, cell_km2 = coverage_grid(s["area.width_m"], s["area.height_m"], s["metrics.area_cell_m"])
     sample_every = max(1, round(s["metrics.sample_period_s"] / s["uavs.decision_period_s"]))
@@ -163,7 +163,7 @@ def plain_loop(scenario) -> dict:
         rng = stream(seed, "plain", ep)
         for p in policies:
             p.begin_episode(ep, ep < s["learning.episodes"])
-        xyz = start_positions(s)
+        xyz = start_positions(s.params)
         mob = mobile_xy.copy()
         vel = np.zeros_like(mob)
         battery = np.full(n, s["uavs.battery_j"])

@@ -45,7 +45,7 @@ def tiny(**overrides):
 def test_snapshots_agree_with_the_monitor_and_the_trace():
     s = tiny()
     pols = make_policies(s, 1)
-    world = World(s, 1, 0, pols, trace_messages=True)
+    world = World(s.params, 1, 0, pols, trace_messages=True)
     rec = Recorder(world, 0.5)
     world.run()
     shots = rec.snapshots + [rec.snapshot()]

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from actors.controller import CommandedPolicy, ControlLink, ControlParams, CQLPolicy, team_of
-from actors.world import World, radio_params
+from actors.world import World
 from uavbs_des.cli import main
 from uavbs_des.models import baselines as B
 from uavbs_des.models.config import ScenarioError, defaults
@@ -115,7 +115,7 @@ def test_next_combination_is_the_nearest_unmeasured_and_none_at_the_end():
 
 
 def test_is_update_moves_each_uav_to_its_cells_centroid():
-    radio = radio_params(defaults())
+    radio = defaults().params.radio
     dev = np.array([[100.0, 100.0], [140.0, 120.0], [900.0, 900.0], [860.0, 880.0]])
     uavs = np.array([[0.0, 0.0, 300.0], [1000.0, 1000.0, 300.0], [500.0, 1000.0, 300.0]])
     new = B.is_update(dev, uavs, radio, 200.0)
@@ -216,8 +216,8 @@ def test_es_measures_every_combination_and_then_holds_the_best():
     es = team.es
     assert es.complete and es.measured.all() and len(es.combos) == math.comb(4, 2)
     # Each value is what the channel gives at the grid points (the UAVs stop within half a step).
-    xy = World(s, 4, 0, make_policies(s, 4)).devices.positions()
-    radio = radio_params(s)
+    xy = World(s.params, 4, 0, make_policies(s, 4)).devices.positions()
+    radio = s.params.radio
     for c, v in enumerate(es.values.tolist()):
         exact = B.served_count(xy, es.candidates_m[es.combos[c]], radio)
         assert abs(v - exact) <= 3
@@ -266,7 +266,7 @@ def test_cql_learns_from_its_clusters():
     pols = res.policies
     for p in pols:
         p.begin_episode(9, False)
-    world = World(s, 3, 9, pols)
+    world = World(s.params, 3, 9, pols)
     world.run_until(12.0)
     members = np.concatenate([p.payload for p in pols])
     assert len(np.unique(members)) == len(members) == 80

@@ -60,7 +60,7 @@ def scenario(**overrides):
 
 def make_world(s, policies=None, seed: int = 2, trace: bool = False) -> tuple[World, list[Scripted]]:
     policies = policies if policies is not None else [Scripted() for _ in range(s["uavs.count"])]
-    return World(s, seed, 0, policies, trace_messages=trace), policies
+    return World(s.params, seed, 0, policies, trace_messages=trace), policies
 
 
 def at(world: World, t: float, action) -> None:

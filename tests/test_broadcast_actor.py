@@ -62,7 +62,7 @@ def scenario(n_uavs: int = 4, steps: int = 30, **overrides):
 
 def run_world(s, policies=None, seed: int = 7, trace: bool = True) -> tuple[World, list[Scripted]]:
     policies = policies if policies is not None else [Scripted() for _ in range(s["uavs.count"])]
-    world = World(s, seed, 0, policies, trace_messages=trace)
+    world = World(s.params, seed, 0, policies, trace_messages=trace)
     world.run()
     return world, policies
 
@@ -152,7 +152,7 @@ def test_copies_to_a_receiver_that_died_in_flight_count_lost():
     """A copy arriving after its receiver died is lost (receiver gone), not delivered."""
     s = scenario(n_uavs=3, steps=20, **{"broadcast.delay_s": 0.6})
     pols = [Scripted() for _ in range(3)]
-    world = World(s, 7, 0, pols, trace_messages=True)
+    world = World(s.params, 7, 0, pols, trace_messages=True)
 
     def killer(env):
         yield env.timeout(5.3)  # copies sent at t = 5 arrive at 5.6, after the death

@@ -50,7 +50,7 @@ def scenario(events, **overrides):
 
 
 def world_of(s, seed=1, episode=0) -> World:
-    return World(s, seed, episode, [Still() for _ in range(E.uav_slots(s))], s["output.trace_messages"])
+    return World(s.params, seed, episode, [Still() for _ in range(E.uav_slots(s))], s["output.trace_messages"])
 
 
 # --- validation -------------------------------------------------------------------------

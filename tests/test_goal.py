@@ -136,7 +136,7 @@ def world_of(ks, **overrides):
         | overrides
     )
     pols = [GoalAt(k) for k in ks]
-    world = World(s, 1, 0, pols)
+    world = World(s.params, 1, 0, pols)
     world.run()
     return world, pols
 
@@ -236,11 +236,11 @@ def test_average_energy_term_is_energy_so_far_per_decision():
         {"uavs.count": 1, "devices.static": 1, "learning.max_steps": 3, "channel.sinr_threshold_db": 200.0}
     )
     p = Then()
-    World(s, 0, 0, [p]).run()
+    World(s.params, 0, 0, [p]).run()
     e3 = (2 * P_HOVER + P_MOVE) / 3
     # With no devices: C^o never rises (coop -1) and C stays 0 (own 0); the energy term is Eq. 8's.
     assert p.rewards == pytest.approx([-1.0, -1.0, -1.0 + (P_HOVER - e3) / (P_HOVER + e3)])
     s_step = s.with_overrides({"learning.energy_term": "step"})
     q = Then()
-    World(s_step, 0, 0, [q]).run()
+    World(s_step.params, 0, 0, [q]).run()
     assert q.rewards[2] == pytest.approx(-1.0 + (P_HOVER - P_MOVE) / (P_HOVER + P_MOVE))

@@ -81,7 +81,7 @@ def episodes(draw):
 def run_episode(s, seed: int, observe_every_s: float = 0.5):
     """Run one traced episode; also sample every UAV's score at regular instants."""
     pols = [RandomRecorder(seed * 16 + j) for j in range(s["uavs.count"])]
-    world = World(s, seed, 0, pols, trace_messages=True)
+    world = World(s.params, seed, 0, pols, trace_messages=True)
     sampled = []
 
     def sampler(env):

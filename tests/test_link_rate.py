@@ -31,7 +31,7 @@ def episode(**overrides) -> World:
             **overrides,
         }
     )
-    world = World(s, 3, 0, [Hover() for _ in range(3)], trace_messages=True)
+    world = World(s.params, 3, 0, [Hover() for _ in range(3)], trace_messages=True)
     world.run()
     return world
 

@@ -242,7 +242,7 @@ def test_channel_settings_act_on_a_channel_that_started_perfect(loss):
             "events": [{"type": "channel_settings", "at_s": 5.0, "loss_probability": loss}],
         }
     )
-    world = World(s, 0, 0, make_policies(s, 0))
+    world = World(s.params, 0, 0, make_policies(s, 0))
     world.run()
     ch = world.channel
     assert int(ch.delivered.sum()) + int(ch.lost.sum()) == int(ch.sent.sum()) > 0

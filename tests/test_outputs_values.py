@@ -45,7 +45,7 @@ def test_per_agent_connected_is_the_mean_over_decisions_not_the_final_score():
     pols = make_policies(s, 3)
     for p in pols:
         p.begin_episode(0, True)
-    w = World(s, 3, 0, pols)
+    w = World(s.params, 3, 0, pols)
     w.run()
     for u in w.uavs:
         row = next(r for r in res.agent_rows if r["episode"] == 0 and r["agent"] == u.index)

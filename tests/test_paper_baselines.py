@@ -12,9 +12,10 @@ import pytest
 from test_baselines import small as baseline_scenario  # tests/ is on sys.path (pytest's prepend import mode)
 
 from actors.controller import CQLCentroidPolicy, MozaffariController, Report, team_of
-from actors.world import World, q_learner, radio_params
+from actors.world import World
 from uavbs_des.models import baselines as B
 from uavbs_des.models.config import ScenarioError, defaults
+from uavbs_des.models.params import q_learner
 from uavbs_des.models.policy import ACTION_UNIT, Observation
 from uavbs_des.run import make_policies, run
 
@@ -123,7 +124,7 @@ def test_mobility_maps_uavs_to_stops_by_least_flight():
 
 
 def test_uplink_of_the_simulator_never_binds_p_max_in_the_area():
-    up = B.uplink_params(radio_params(defaults()), (200.0, 400.0))
+    up = B.uplink_params(defaults().params.radio, (200.0, 400.0))
     assert up.sinr_target == pytest.approx(10 ** (-0.25)) and up.capacity == 150
     assert math.sqrt(up.reach2_m2) > 30_000  # ~35 km: a 1 km area is always within reach
 
@@ -194,11 +195,11 @@ def test_a_cql_centroid_uav_follows_a_centroid_that_moves():
     s = defaults().with_overrides({"method": "cql_centroid", "learning.episodes": episodes})
     space = B.centroid_space(20.0, 200.0, 400.0, s["learning.altitude_levels"])
     team = SimpleNamespace(
-        scenario=s,
+        config=s.params,
         controller=SimpleNamespace(link=_Link(), p=SimpleNamespace(report_bits=128), on_report=None),
         begin_episode=lambda ep, learning: None,
     )
-    policy = CQLCentroidPolicy(team, 0, q_learner(s, 7, 0, space))
+    policy = CQLCentroidPolicy(team, 0, q_learner(s.params, 7, 0, space))
     rng = np.random.default_rng(3)
     for ep in range(episodes):  # learning: the centroid jumps to a random point every 40 decisions
         policy.begin_episode(ep, True)
@@ -235,7 +236,7 @@ def test_is_mozaffari_flies_to_the_papers_solution_and_holds():
     assert first["converged"] and first["iterations"] >= 2 and first["moved"] == 2
     assert all(u["moved"] == 0 for u in ctl.updates[1:])  # static devices: later updates change nothing
     # The targets are the paper's solution for the scanned devices, from the launch line.
-    xy = World(s, 2, 1, make_policies(s, 2)).devices.positions()
+    xy = World(s.params, 2, 1, make_policies(s, 2)).devices.positions()
     sol = B.mozaffari_solve(xy, np.array(s["uavs.start_positions_m"]), ctl.uplink)
     targets = np.array([p.target for p in res.policies])
     order = B.mobility_order(np.array(s["uavs.start_positions_m"]), sol.positions_m, 20.0, 15.0)

@@ -87,7 +87,6 @@ def check_the_claims_of_the_text(ns: dict, folder: Path) -> None:
     import json
     import math
 
-    from actors.world import rotor_params
     from uavbs_des.models.energy import propulsion_power
     from uavbs_des.models.qlearning import epsilon_at
     from uavbs_des.run import run
@@ -95,7 +94,7 @@ def check_the_claims_of_the_text(ns: dict, folder: Path) -> None:
     scenario, result, first_eval = ns["scenario"], ns["result"], ns["first_eval"]
     summary = json.loads((folder / "runs" / "tiny" / "summary.json").read_text())
     placed, row = summary["placement"], result.episode_rows[25]
-    battery_kj, hover_w = scenario["uavs.battery_j"] / 1000.0, propulsion_power(0.0, rotor_params(scenario))
+    battery_kj, hover_w = scenario["uavs.battery_j"] / 1000.0, propulsion_power(0.0, scenario.params.energy)
     # Section 1: "a hovering UAV draws about 170 W ... 12 kJ last about 70 s, fewer than the 80
     # decisions"; "the UAVs hold well before that"; the time mean "is lower" than at placement.
     assert 160.0 < hover_w < 180.0 and 60.0 < 1000.0 * battery_kj / hover_w < 80.0

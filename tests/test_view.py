@@ -231,7 +231,7 @@ def test_the_page_plays_takes_interventions_and_shows_what_run_computes(served, 
         run_episode(s, seed, ep, policies, True)
     for p in policies:
         p.begin_episode(n_learn, False)
-    world = World(s, seed, n_learn, policies)
+    world = World(s.params, seed, n_learn, policies)
     world.run_until(t0 + 2)
     assert shown == format_overall(episode_rows(world, "eval")[1])
     assert shown["deaths"] == "1"

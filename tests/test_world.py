@@ -99,7 +99,7 @@ def test_same_seed_same_world_trajectory():
     s = small(**{"learning.episodes": 1})
     worlds = []
     for _ in range(2):
-        w = World(s, 8, 0, make_policies(s, 8), trace_messages=True)
+        w = World(s.params, 8, 0, make_policies(s, 8), trace_messages=True)
         w.run()
         worlds.append(w)
     a, b = worlds
@@ -132,7 +132,7 @@ def test_mobile_devices_stay_inside_and_wake_per_leg(model):
             "metrics.sample_period_s": 60.0,
         }
     )
-    world = World(s, 4, 0, [Scripted(), Scripted()])
+    world = World(s.params, 4, 0, [Scripted(), Scripted()])
     f = world.devices
     start = f.positions().copy()
     samples = []
@@ -177,7 +177,7 @@ def test_random_walk_legs_match_the_leg_time():
             "metrics.sample_period_s": 50.0,
         }
     )
-    world = World(s, 1, 0, [Scripted()])
+    world = World(s.params, 1, 0, [Scripted()])
     centre = world.devices.positions().mean(axis=0)
     world.run()
     # The cluster centre is >= 100 m inside; in 50 s at <= 1.5 m/s nobody reaches the border.
@@ -198,7 +198,7 @@ def scratch_association(world: World) -> np.ndarray:
 
 def test_association_cache_matches_scratch_computation():
     s = small(**{"devices.mobile": 40, "devices.static": 60, "learning.max_steps": 20, "uavs.max_devices": 20})
-    world = World(s, 2, 0, make_policies(s, 2))
+    world = World(s.params, 2, 0, make_policies(s, 2))
     checked = []
 
     def observer(env):
@@ -223,7 +223,7 @@ def test_association_cache_matches_scratch_computation():
 
 def test_association_follows_devices_added_mid_episode():
     s = small(**{"devices.mobile": 0, "learning.episodes": 1, "learning.max_steps": 10})
-    world = World(s, 2, 0, [Scripted() for _ in range(4)])
+    world = World(s.params, 2, 0, [Scripted() for _ in range(4)])
     seen = {}
 
     def observer(env):
@@ -246,7 +246,7 @@ def test_association_follows_devices_added_mid_episode():
 def test_association_follows_a_moving_uav_within_a_step():
     """Mid-flight instants see the UAV where it is on its leg, not where the leg began."""
     s = small(**{"devices.mobile": 0, "uavs.count": 1, "learning.episodes": 1, "uavs.speed_mps": 40.0})
-    world = World(s, 2, 0, [Scripted([RIGHT, FORWARD, LEFT])])
+    world = World(s.params, 2, 0, [Scripted([RIGHT, FORWARD, LEFT])])
     seen = []
 
     def observer(env):
@@ -264,7 +264,7 @@ def test_association_follows_a_moving_uav_within_a_step():
 def test_association_after_every_uav_left():
     """Once every UAV has left nobody is served (this used to raise IndexError on no live UAV)."""
     s = small(**{"learning.episodes": 1, "learning.max_steps": 5})
-    world = World(s, 2, 0, [Scripted() for _ in range(4)])
+    world = World(s.params, 2, 0, [Scripted() for _ in range(4)])
     world.run()
     assert not world.active_mask().any()
     assert (world.association() == -1).all()
@@ -273,7 +273,7 @@ def test_association_after_every_uav_left():
 
 def test_episode_ends_when_every_uav_has_left():
     s = small(**{"learning.episodes": 1, "learning.max_steps": 12, "uavs.start_jitter_s": 0.0})
-    world = World(s, 2, 0, [Scripted() for _ in range(4)])
+    world = World(s.params, 2, 0, [Scripted() for _ in range(4)])
     world.run()
     assert world.env.now == 12.0
     assert all(u.record.steps == 12 and not u.active for u in world.uavs)
@@ -282,7 +282,7 @@ def test_episode_ends_when_every_uav_has_left():
 
 def _loss_pattern(seed: int, **overrides) -> list[tuple]:
     s = small(**({"learning.episodes": 1, "broadcast.loss_probability": 0.5, "uavs.start_jitter_s": 0.0} | overrides))
-    world = World(s, seed, 0, [Scripted() for _ in range(s["uavs.count"])], trace_messages=True)
+    world = World(s.params, seed, 0, [Scripted() for _ in range(s["uavs.count"])], trace_messages=True)
     world.run()
     return sorted((m[3], m[1], m[2], m[5]) for m in world.channel.trace)
 

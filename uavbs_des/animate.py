@@ -38,7 +38,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
 from actors.recorder import Recorder, Snapshot
-from actors.world import World, radio_params
+from actors.world import World
 from uavbs_des.draw import FOOTPRINT_ALPHA, MOBILE_COLOUR, STATIC_COLOUR, footprint_raster, uav_colour
 from uavbs_des.models.config import Scenario, ScenarioError
 from uavbs_des.models.policy import Policy
@@ -82,7 +82,7 @@ def record_episode(
     """
     for p in policies:
         p.begin_episode(episode, False)
-    world = World(scenario, seed, episode, policies, trace_messages=True)
+    world = World(scenario.params, seed, episode, policies, trace_messages=True)
     rec = Recorder(world, period_s, max_frames)
     world.run()
     shots = rec.snapshots
@@ -107,7 +107,7 @@ class Picture:
     """
 
     def __init__(self, scenario: Scenario, n_uavs: int, title: str, size_in: float, dpi: int) -> None:
-        self.radio = radio_params(scenario)
+        self.radio = scenario.params.radio
         self.w, self.h = scenario["area.width_m"], scenario["area.height_m"]
         self.n = n_uavs
         self.hold_s = 5.0

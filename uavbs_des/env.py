@@ -43,12 +43,13 @@ except ImportError as e:  # pragma: no cover - exercised by a test that hides th
         f"uavbs_des.env needs pettingzoo and gymnasium ({e.name} is missing): pip install 'uavbs-des[rl]'"
     ) from e
 
-from actors.world import World, goal_rule
+from actors.world import World
 from uavbs_des.draw import draw_frame, frame_of, rgb_array
 from uavbs_des.models.config import Scenario, defaults, load_scenario
 from uavbs_des.models.event_types import Event, build_events, uav_slots
 from uavbs_des.models.goal import GoalRule, NoGoal
 from uavbs_des.models.metrics import connected_fraction
+from uavbs_des.models.params import goal_rule
 from uavbs_des.models.policy import ACTION_UNIT, ACTIONS, STATIONARY, Observation
 
 #: Value of a missing entry in the observation vector (no neighbour, no score received).
@@ -279,7 +280,6 @@ class UAVBSParallelEnv(ParallelEnv):
         self.episode = -1
         self._controls: list[ExternalControl] = []
         self._flying: list[str] = []  # agents flying and waiting for a decision
-        self._closed_episode = False
         self._window = None  # the pyplot figure of render_mode="human"
         self._battery_j = largest_battery_j(scenario)
         box = self._observation_box()
@@ -358,18 +358,15 @@ class UAVBSParallelEnv(ParallelEnv):
         if seed is not None:
             self.seed, self.episode = int(seed), -1
         self.episode = int(options["episode"]) if options and "episode" in options else self.episode + 1
-        s = self.scenario
-        self._controls = [ExternalControl(goal_rule(s)) for _ in range(self.n_uavs)]
-        self.world = World(
-            self.scenario, self.seed, self.episode, self._controls, self.scenario["output.trace_messages"]
-        )
+        p = self.scenario.params
+        self._controls = [ExternalControl(goal_rule(p)) for _ in range(self.n_uavs)]
+        self.world = World(p, self.seed, self.episode, self._controls, p.output.trace_messages)
         for c in self._controls:
             c.env = self.world.env
-        self._closed_episode = False
         self._advance()
         self._flying = self._joined([])
         if not self._flying:
-            self._finish()
+            self.world.finish()  # as World.run ends it
         self.agents = list(self.possible_agents) if self.keep_agents and self._flying else list(self._flying)
         shown = self.agents
         return {a: self._obs(a) for a in shown}, self._infos(shown)
@@ -419,9 +416,9 @@ class UAVBSParallelEnv(ParallelEnv):
             rew[a], term[a], trunc[a] = 0.0, False, False
         self._flying = sorted([a for a in live if not (term[a] or trunc[a])] + joined, key=self._index.__getitem__)
         if not self._flying:
-            self._finish()
+            self.world.finish()  # as World.run ends it
         if self.keep_agents:  # every agent's end is reported once, when the episode ends
-            ended = self._closed_episode
+            ended = self.world.finished
             for a in self.possible_agents:
                 u = self.world.uavs[self._index[a]]
                 died = u.record.death_cause != "" or u.at_goal
@@ -456,16 +453,6 @@ class UAVBSParallelEnv(ParallelEnv):
             for a, u, c in zip(self.possible_agents, w.uavs, self._controls, strict=True)
             if a not in before and u.active and not u.at_goal and c.pending is not None
         ]
-
-    def _finish(self) -> None:
-        """Every UAV has left: end the episode exactly as ``World.run`` does."""
-        w = self.world
-        if self._closed_episode or w is None:
-            return
-        while not w.done.processed:
-            w.env.step()
-        w.channel.close()
-        self._closed_episode = True
 
     # --- observations, state, infos -----------------------------------------------------
 

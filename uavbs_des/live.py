@@ -145,7 +145,7 @@ class LiveSession:
         self.policies = copy.deepcopy(self._start_policies)
         for p in self.policies:
             p.begin_episode(self.episode, self.phase == "learn")
-        w = self.world = World(self.scenario, self.seed, self.episode, self.policies, trace_messages=True)
+        w = self.world = World(self.scenario.params, self.seed, self.episode, self.policies, trace_messages=True)
         w.done.callbacks.append(StopSimulation.callback)  # stop where World.run stops
         # Snapshots on demand only (max_snapshots=0: its own process ends at once).
         self._recorder = Recorder(w, w.decision_period_s, max_snapshots=0)
@@ -160,7 +160,7 @@ class LiveSession:
 
     def _ended(self) -> None:
         if self.world.done.triggered and not self.finished:
-            self.world.channel.close()
+            self.world.finish()  # done has been processed here: this closes the channel
             self.finished = True
 
     def advance_to(self, time_s: float) -> None:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from actors.world import radio_params, start_positions
 from uavbs_des.models.channel import _best_sinr, coverage_grid, received_power
 from uavbs_des.models.config import Scenario
+from uavbs_des.models.params import start_positions
 
 #: Cell of the raster on which the start's coverage is checked (m).
 CELL_M = 10.0
@@ -22,8 +22,8 @@ def start_warning(scenario: Scenario) -> str | None:
     channel too weak to serve at all.
     """
     s = scenario
-    xyz = start_positions(s)
-    radio = radio_params(s)
+    xyz = start_positions(s.params)
+    radio = s.params.radio
     grid, _ = coverage_grid(s["area.width_m"], s["area.height_m"], CELL_M)
     _, best = _best_sinr(grid, xyz, radio)
     if len(grid) == 0 or best.max() >= radio.threshold:

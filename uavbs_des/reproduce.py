@@ -337,7 +337,7 @@ def snapshot(scenario, seed: int, policies, time_s: float) -> list[tuple]:
     episode = scenario["learning.episodes"]
     for p in policies:
         p.begin_episode(episode, False)
-    world = World(scenario, seed, episode, policies)
+    world = World(scenario.params, seed, episode, policies)
     env = world.env
     env.run(until=world.done | env.timeout(snapshot_time(scenario, time_s)))
     xy = world.devices.positions()

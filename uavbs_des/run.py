@@ -16,10 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from actors.world import World, q_learner, state_space
+from actors.world import World
 from uavbs_des import __version__
 from uavbs_des.models.config import Scenario
 from uavbs_des.models.event_types import uav_slots
+from uavbs_des.models.params import q_learner, state_space
 from uavbs_des.models.policy import Policy
 
 AGENT_COLUMNS = (
@@ -144,16 +145,16 @@ def make_policies(scenario: Scenario, seed: int) -> list[Policy]:
     if s["method"] != "dqlsi":
         from actors.controller import make_baseline_policies
 
-        return make_baseline_policies(s, seed, uav_slots(s))
-    space = state_space(s)
-    return [q_learner(s, seed, j, space) for j in range(uav_slots(s))]
+        return make_baseline_policies(s.params, seed, uav_slots(s))
+    space = state_space(s.params)
+    return [q_learner(s.params, seed, j, space) for j in range(uav_slots(s))]
 
 
 def run_episode(scenario: Scenario, seed: int, episode: int, policies: list[Policy], learning: bool) -> World:
     """Run one episode to its end and return its world (for its records)."""
     for p in policies:
         p.begin_episode(episode, learning)
-    world = World(scenario, seed, episode, policies, scenario["output.trace_messages"])
+    world = World(scenario.params, seed, episode, policies, scenario["output.trace_messages"])
     world.run()
     return world
 

@@ -13,6 +13,7 @@ import math
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from uavbs_des.models import constants as C
 from uavbs_des.models.checks import SubkeyError, boolean, choice, integer, number, numbers, points3, text
 from uavbs_des.models.event_types import check_events, cross_check
 from uavbs_des.models.goal import GOALS
+from uavbs_des.models.params import Params
 from uavbs_des.models.placement import PLACEMENTS
 from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
 
@@ -243,6 +245,7 @@ class Scenario:
     Attributes:
         values: Dotted key -> value.
         source: Where it came from (file path or ``<dict>``), for error messages.
+        params: The same values as typed, frozen :class:`uavbs_des.models.params.Params`.
     """
 
     values: Mapping[str, Any]
@@ -251,6 +254,12 @@ class Scenario:
 
     def __getitem__(self, key: str) -> Any:
         return self.values[key]
+
+    @cached_property
+    def params(self) -> Params:
+        """The typed, frozen parameters (:mod:`uavbs_des.models.params`), built once: what the
+        actors and policies receive instead of the dotted keys."""
+        return Params.from_values(self.values, self.source)
 
     def with_overrides(self, overrides: Mapping[str, Any], source: str = "--set") -> Scenario:
         """A new validated scenario with some dotted keys replaced (values already typed)."""
@@ -328,6 +337,7 @@ def _cross_check(s: Scenario) -> Scenario:
             cross_check(v)
         except SubkeyError as e:
             raise ScenarioError(src, "events" + e.subkey, e.message) from None
+    s.params  # noqa: B018 - built once, at validation: the actors' typed view of the scenario
     return s
 
 

@@ -164,7 +164,8 @@ class Event:
         Args:
             world: The world as events see it (``actors.events.EventWorld``): ``now``,
                 ``uavs``, ``flying()``, ``impair()``, ``add_devices()``, ``join_uav()``,
-                ``rng`` (this firing's own stream), ``scenario``, ``world`` (the World).
+                ``rng`` (this firing's own stream), ``params`` (the typed scenario,
+                :class:`uavbs_des.models.params.Params`), ``world`` (the World).
             log: ``log(target, effect)`` adds a row to ``events.csv``; call it once per
                 thing affected (a firing that logs nothing gets one row with empty fields).
         """
@@ -301,9 +302,19 @@ def build_events(scenario: Any) -> list[Event]:
     Slots ``uavs.count``, ``uavs.count + 1``, ... go to the events that need them, in order.
     """
     scenario = _values(scenario)
+    return make_events(scenario.get("events", []), scenario["uavs.count"])
+
+
+def make_events(tables: Sequence[Mapping[str, Any]], first_slot: int) -> list[Event]:
+    """Fresh event objects of normalised ``[[events]]`` tables (see :func:`build_events`).
+
+    Args:
+        tables: The tables, as the ``events`` checker returns them.
+        first_slot: Index of the first slot of a ``uav_join`` (``uavs.count``).
+    """
     out: list[Event] = []
-    first = scenario["uavs.count"]
-    for k, table in enumerate(scenario.get("events", [])):
+    first = first_slot
+    for k, table in enumerate(tables):
         cls = _lookup(table["type"])
         if cls is None:  # a type that was unregistered after the scenario was validated
             raise SubkeyError(f"[{k}].type", f"unknown event type {table['type']!r}")
@@ -569,7 +580,7 @@ class UAVJoin(Event):
         return self.slots[0]
 
     def fire(self, world, log):
-        battery = world.scenario["uavs.battery_j"] if self.battery_j is None else self.battery_j
+        battery = world.params.uavs.battery_j if self.battery_j is None else self.battery_j
         if not world.join_uav(self.slot, self.position_m, battery):
             log(f"uav {self.slot}", "already joined")
             return

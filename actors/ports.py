@@ -1,0 +1,153 @@
+"""What each actor needs of the world, as typing protocols (a leaf: it imports no other actor
+that imports it).
+
+:class:`actors.world.World` builds the actors and hands itself to them; each actor knows it
+only through the narrow view below, so no actor module imports :mod:`actors.world` (which
+imports them all) and the actors form no import loop. A view is structural
+(:class:`typing.Protocol`): the world satisfies every one of them without naming them, and a
+test can hand an actor any small object with those members.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+import simpy
+
+from actors.devices import DeviceField
+from uavbs_des.models.channel import RadioParams
+from uavbs_des.models.params import BroadcastParams, Params
+
+
+class Endpoint(Protocol):
+    """Where the broadcast channel delivers a copy (a UAV's :class:`actors.broadcast.Inbox`)."""
+
+    def receive(self, sender: int, score: float, sent_s: float) -> None: ...
+
+
+class Channel(Protocol):
+    """The broadcast channel (:class:`actors.broadcast.BroadcastChannel`) as the others use it."""
+
+    p: BroadcastParams
+    trace: list[tuple] | None
+    impairments: list[Any]
+
+    def attach(self, j: int, endpoint: Endpoint) -> None: ...
+
+    def detach(self, j: int) -> None: ...
+
+    def broadcast(self, sender: int, score: int, step: int) -> int: ...
+
+    def impair(self, impairment: Any) -> None: ...
+
+    def retune(self, **changes: float) -> BroadcastParams: ...
+
+
+class ChannelWorld(Protocol):
+    """What the broadcast channel reads: the clock, the fleet size, who is in range, where."""
+
+    env: simpy.Environment
+    n_uavs: int
+
+    def neighbours(self, j: int) -> list[int]: ...
+
+    def uav_xy_now(self) -> np.ndarray: ...
+
+
+class Fleet(Protocol):
+    """The shared read-only views of an episode (see :class:`actors.world.World`)."""
+
+    env: simpy.Environment
+    n_uavs: int
+    #: Which UAVs are flying / have entered the episode, shape (N,).
+    active: np.ndarray
+    entered: np.ndarray
+
+    def association(self) -> np.ndarray: ...
+
+    def scores(self) -> np.ndarray: ...
+
+    def uav_xyz_now(self) -> np.ndarray: ...
+
+    def active_mask(self) -> np.ndarray: ...
+
+    def any_active(self) -> bool: ...
+
+
+class UAVWorld(Fleet, Protocol):
+    """What a UAV agent (:class:`actors.uav.UAV`) reads and calls: its flight parameters, the
+    channel, its leg, and the world's hooks for its goal and its departure."""
+
+    channel: Channel
+    others: np.ndarray
+    max_steps: int
+    max_age_s: float
+    average_energy_term: bool
+    horizontal_step_m: float
+    vertical_step_m: float
+    speed_mps: float
+    decision_period_s: float
+    power_move_w: float
+    power_hover_w: float
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def uav_position(self, j: int) -> np.ndarray: ...
+
+    def set_uav_leg(self, j: int, pos: np.ndarray, target: np.ndarray, duration_s: float) -> None: ...
+
+    def uav_reached_goal(self, j: int) -> None: ...
+
+    def uav_left(self, j: int, cause: str) -> None: ...
+
+
+class MonitorWorld(Fleet, Protocol):
+    """What the network sampler (:class:`actors.monitor.Monitor`) reads."""
+
+    width_m: float
+    height_m: float
+    radio: RadioParams
+
+    def live_xyz(self) -> np.ndarray: ...
+
+
+class EventLog(Protocol):
+    rows: list[dict[str, Any]]
+
+
+class RecorderWorld(Fleet, Protocol):
+    """What the snapshot recorder (:class:`actors.recorder.Recorder`) reads."""
+
+    channel: Channel
+    devices: DeviceField
+    event_runner: EventLog
+    deaths: list[tuple[int, float, str]]
+
+
+class EventsWorld(Fleet, Protocol):
+    """What scenario events (:mod:`actors.events`) read and act through."""
+
+    seed: int
+    episode: int
+    params: Params
+    width_m: float
+    height_m: float
+    uavs: Sequence[Any]
+    channel: Channel
+    devices: DeviceField
+
+    def join_uav(self, j: int, position_m: Any, battery_j: float) -> bool: ...
+
+    def neighbour_graph(self) -> Any: ...
+
+
+class ControllerWorld(Fleet, Protocol):
+    """What a baseline's central controller (:mod:`actors.controller`) reads."""
+
+    episode: int
+    radio: RadioParams
+    decision_period_s: float
+    devices: DeviceField
+    uavs: Sequence[Any]
