@@ -9,6 +9,12 @@
 * :mod:`actors.timing` -- the event ordering shared by the actors.
 * :mod:`actors.events` -- scenario events (failures, disasters) as processes, and their log.
 * :mod:`actors.recorder` -- snapshots of an episode at a fixed period, for animations.
+* :mod:`actors.controller` -- the baselines' central controller and the policies it commands.
+* :mod:`actors.ports` -- what each actor needs of the world (typing protocols), so that no
+  actor imports :mod:`actors.world`.
+
+The actors receive the scenario's typed parameters (:class:`uavbs_des.models.params.Params`),
+never its dotted keys.
 
 This package imports only the models of :mod:`uavbs_des`, never its front (run API, CLI).
 """

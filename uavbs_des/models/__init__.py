@@ -4,5 +4,6 @@ Physics (:mod:`constants`, :mod:`energy`, :mod:`channel`, :mod:`kernels`), groun
 (:mod:`placement`, :mod:`mobility`), learning (:mod:`policy`, :mod:`qlearning`, :mod:`reward`,
 :mod:`goal`), the baselines' searches (:mod:`baselines`), measures (:mod:`metrics`), random
 streams (:mod:`streams`) and the scenario itself (:mod:`checks`, :mod:`config`,
-:mod:`event_types`). tests/test_layering.py holds every module here to that rule.
+:mod:`event_types`, and its typed parameters :mod:`params`). tests/test_layering.py holds
+every module here to that rule.
 """
