@@ -13,6 +13,7 @@ Every firing is logged (episode, phase, time, event, type, target, effect).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -119,7 +120,7 @@ class EventWorld:
         return self.world.height_m
 
     @property
-    def uavs(self) -> list[Any]:
+    def uavs(self) -> Sequence[Any]:
         """Every UAV slot: a :class:`actors.uav.UAV` (``kill``, ``drain_battery``, ``active``,
         ``battery``) or a :class:`UAVSlot` not flying yet."""
         return self.world.uavs

@@ -5,7 +5,8 @@ that imports it).
 only through the narrow view below, so no actor module imports :mod:`actors.world` (which
 imports them all) and the actors form no import loop. A view is structural
 (:class:`typing.Protocol`): the world satisfies every one of them without naming them, and a
-test can hand an actor any small object with those members.
+test can hand an actor any small object with those members. Members the actors only read and
+that the world holds as a more specific type (its channel, its UAVs) are read-only properties.
 """
 
 from __future__ import annotations
@@ -80,7 +81,9 @@ class UAVWorld(Fleet, Protocol):
     """What a UAV agent (:class:`actors.uav.UAV`) reads and calls: its flight parameters, the
     channel, its leg, and the world's hooks for its goal and its departure."""
 
-    channel: Channel
+    @property
+    def channel(self) -> Channel: ...
+
     others: np.ndarray
     max_steps: int
     max_age_s: float
@@ -120,10 +123,14 @@ class EventLog(Protocol):
 class RecorderWorld(Fleet, Protocol):
     """What the snapshot recorder (:class:`actors.recorder.Recorder`) reads."""
 
-    channel: Channel
     devices: DeviceField
-    event_runner: EventLog
     deaths: list[tuple[int, float, str]]
+
+    @property
+    def channel(self) -> Channel: ...
+
+    @property
+    def event_runner(self) -> EventLog: ...
 
 
 class EventsWorld(Fleet, Protocol):
@@ -134,9 +141,13 @@ class EventsWorld(Fleet, Protocol):
     params: Params
     width_m: float
     height_m: float
-    uavs: Sequence[Any]
-    channel: Channel
     devices: DeviceField
+
+    @property
+    def uavs(self) -> Sequence[Any]: ...
+
+    @property
+    def channel(self) -> Channel: ...
 
     def join_uav(self, j: int, position_m: Any, battery_j: float) -> bool: ...
 
@@ -150,4 +161,6 @@ class ControllerWorld(Fleet, Protocol):
     radio: RadioParams
     decision_period_s: float
     devices: DeviceField
-    uavs: Sequence[Any]
+
+    @property
+    def uavs(self) -> Sequence[Any]: ...

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import simpy
 
+import actors.ports as ports
 import actors.world as world_module
 from actors.broadcast import BroadcastChannel, Inbox
 from actors.world import World
@@ -70,6 +71,29 @@ def test_the_scan_finds_what_it_looks_for():
 def test_actors_look_up_no_scenario_key(path: Path):
     """Actors receive typed parameters (``uavs.count`` is ``params.uavs.count``), never the dict."""
     assert key_lookups(path.read_text()) == []
+
+
+def members(protocol: type) -> set[str]:
+    """The names a protocol of actors/ports.py declares (attributes, properties, methods)."""
+    out: set[str] = set()
+    for cls in protocol.__mro__:
+        if cls.__module__ == ports.__name__:
+            out |= set(getattr(cls, "__annotations__", {}))
+            out |= {
+                k for k, v in vars(cls).items() if not k.startswith("_") and (callable(v) or isinstance(v, property))
+            }
+    return out
+
+
+@pytest.mark.parametrize(
+    "view", ["UAVWorld", "ChannelWorld", "MonitorWorld", "RecorderWorld", "EventsWorld", "ControllerWorld"]
+)
+def test_the_world_offers_every_view_the_actors_use(view):
+    s = defaults().with_overrides({"uavs.count": 2, "devices.static": 10, "learning.max_steps": 2})
+    world = World(s.params, 0, 0, [_Still(), _Still()])
+    names = members(getattr(ports, view))
+    assert {"env", "n_uavs"} <= names
+    assert [n for n in sorted(names) if not hasattr(world, n)] == []
 
 
 # --- the channel holds its endpoints ------------------------------------------------------
