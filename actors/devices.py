@@ -2,39 +2,25 @@
 
 All devices live in shared numpy arrays (leg start position, velocity, start time), so the
 positions of every device at any instant come from one vectorised call
-(:func:`uavbs_des.models.mobility.positions_at`); no device costs an event per time step. Random-walk
-devices reflect at the border in closed form (:func:`uavbs_des.models.mobility.reflected_positions`),
-and every batch of them added together shares one process: their legs all last ``leg_s``, so
-they all start new legs at the same instants, each drawing from its own stream as before.
-Random-waypoint devices have legs of their own lengths and a process each.
+(:func:`uavbs_des.models.mobility.positions_at`); no device costs an event per time step. The
+legs come from the devices' mobility model (:mod:`uavbs_des.models.mobility`), which this module
+only drives: a grouped model (random walk: its legs all last ``leg_s``) gets one process for
+every batch of devices added together, each drawing from its own stream; any other (random
+waypoint: legs of their own lengths) a process per device. The devices of a reflecting model
+(random walk) are folded into the area in closed form
+(:func:`uavbs_des.models.mobility.reflected_positions`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterator
+from functools import partial
 
 import numpy as np
 import simpy
 
 from uavbs_des.models import mobility as mob
-
-
-@dataclass(frozen=True)
-class MobilityParams:
-    """Parameters of the device mobility models (see :mod:`uavbs_des.models.mobility`).
-
-    Attributes:
-        model: ``random_walk`` or ``random_waypoint``.
-        speed_min_mps, speed_max_mps: Speed range (m/s).
-        leg_s: Duration of a random-walk leg (s).
-        pause_max_s: Longest random-waypoint pause (s).
-    """
-
-    model: str
-    speed_min_mps: float
-    speed_max_mps: float
-    leg_s: float
-    pause_max_s: float
+from uavbs_des.models.mobility import MobilityModel
 
 
 class DeviceField:
@@ -67,7 +53,7 @@ class DeviceField:
     def add(
         self,
         xy: np.ndarray,
-        mobility: MobilityParams | None = None,
+        mobility: MobilityModel | None = None,
         rngs: list[np.random.Generator] | None = None,
     ) -> range:
         """Add devices at ``xy`` (m, shape (K, 2)); mobile ones when ``mobility`` is given.
@@ -87,8 +73,8 @@ class DeviceField:
         self.vel = np.concatenate([self.vel, np.zeros((k, 2))])
         self.t0 = np.concatenate([self.t0, np.full(k, now)])
         self.mobile = np.concatenate([self.mobile, np.full(k, mobility is not None)])
-        walk = mobility is not None and mobility.model == "random_walk"
-        self.reflecting = np.concatenate([self.reflecting, np.full(k, walk)])
+        reflect = mobility is not None and mobility.reflecting
+        self.reflecting = np.concatenate([self.reflecting, np.full(k, reflect)])
         idx = np.flatnonzero(self.reflecting)
         contiguous = len(idx) and idx[-1] - idx[0] == len(idx) - 1  # the usual case: a slice, no copies
         self._reflecting = slice(idx[0], idx[-1] + 1) if contiguous else (idx if len(idx) else None)
@@ -97,11 +83,12 @@ class DeviceField:
         if mobility is not None:
             if rngs is None or len(rngs) != k:
                 raise ValueError("mobile devices need one random stream each")
-            if walk:
-                self.env.process(_random_walk(self, np.arange(first, first + k), rngs, mobility))
+            if mobility.grouped:
+                idx = np.arange(first, first + k)
+                self.env.process(_drive(self, idx, mobility.group_legs(rngs, lambda: self.positions()[idx])))
             else:
                 for i, rng in zip(range(first, first + k), rngs, strict=True):
-                    self.env.process(_random_waypoint(self, i, rng, mobility))
+                    self.env.process(_drive(self, i, mobility.device_legs(rng, partial(self.position_of, i))))
         return range(first, first + k)
 
     def positions(self) -> np.ndarray:
@@ -138,23 +125,8 @@ class DeviceField:
         self._cache_t = None
 
 
-def _random_walk(field: DeviceField, idx: np.ndarray, rngs: list[np.random.Generator], m: MobilityParams):
-    """Every ``leg_s``, each device of ``idx`` draws a new velocity from its own stream."""
-    env = field.env
-    while True:
-        vel = [mob.random_walk_velocity(rng, m.speed_min_mps, m.speed_max_mps) for rng in rngs]
-        field.set_leg(idx, field.positions()[idx], vel)
-        yield env.timeout(m.leg_s)
-
-
-def _random_waypoint(field: DeviceField, i: int, rng: np.random.Generator, m: MobilityParams):
-    env, w, h = field.env, field.width_m, field.height_m
-    while True:
-        pause = mob.random_waypoint_pause(rng, m.pause_max_s)
-        if pause > 0.0:
-            field.set_leg(i, field.position_of(i), (0.0, 0.0))
-            yield env.timeout(pause)
-        pos = np.clip(field.position_of(i), 0.0, [w, h])
-        vel, travel = mob.random_waypoint_leg(rng, pos, w, h, m.speed_min_mps, m.speed_max_mps)
+def _drive(field: DeviceField, i, legs: Iterator[mob.Leg]):
+    """Start each leg of ``legs`` for device(s) ``i`` when the one before ends."""
+    for pos, vel, duration in legs:
         field.set_leg(i, pos, vel)
-        yield env.timeout(travel)
+        yield field.env.timeout(duration)

@@ -20,10 +20,10 @@ import simpy
 
 from actors.battery import Battery
 from actors.broadcast import Impairment, Inbox
-from actors.devices import MobilityParams
 from actors.uav import AgentRecord
 from uavbs_des.models.config import Scenario
 from uavbs_des.models.event_types import Event
+from uavbs_des.models.mobility import make_mobility
 from uavbs_des.models.policy import Policy
 from uavbs_des.models.streams import stream
 
@@ -190,8 +190,9 @@ class EventWorld:
 
         Args:
             xy: Their positions (m), inside the area.
-            mobility: None for static devices, or ``random_walk`` / ``random_waypoint`` with
-                the scenario's ``devices.*`` speeds and legs; each gets its own stream.
+            mobility: None for static devices, or a registered mobility model
+                (``random_walk``, ``random_waypoint``, ...) with the scenario's ``devices.*``
+                parameters; each device gets its own stream.
 
         Returns:
             The indices of the new devices.
@@ -199,16 +200,8 @@ class EventWorld:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         if mobility is None:
             return self.world.devices.add(xy)
-        s = self.world.scenario
-        params = MobilityParams(
-            model=mobility,
-            speed_min_mps=s["devices.speed_min_mps"],
-            speed_max_mps=s["devices.speed_max_mps"],
-            leg_s=s["devices.leg_s"],
-            pause_max_s=s["devices.pause_max_s"],
-        )
         rngs = [self.stream("device", i) for i in range(len(xy))]
-        return self.world.devices.add(xy, params, rngs)
+        return self.world.devices.add(xy, make_mobility(self.world.scenario, mobility), rngs)
 
     def join_uav(self, j: int, position_m, battery_j: float) -> bool:
         """Make slot ``j`` join now at ``position_m`` (x, y, h in m) with ``battery_j`` (J).

@@ -16,7 +16,7 @@ import simpy
 
 from actors.battery import Battery
 from actors.broadcast import BroadcastChannel, BroadcastParams
-from actors.devices import DeviceField, MobilityParams
+from actors.devices import DeviceField
 from actors.events import EventRunner, UAVSlot
 from actors.monitor import Monitor
 from actors.uav import UAV
@@ -25,6 +25,7 @@ from uavbs_des.models.config import Scenario
 from uavbs_des.models.energy import RotorcraftParams, propulsion_power
 from uavbs_des.models.event_types import build_events, uav_slots
 from uavbs_des.models.goal import GoalRule, make_goal
+from uavbs_des.models.mobility import make_mobility
 from uavbs_des.models.placement import place_devices
 from uavbs_des.models.policy import Policy
 from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
@@ -88,16 +89,6 @@ def rotor_params(s: Scenario) -> RotorcraftParams:
 def broadcast_params(s: Scenario) -> BroadcastParams:
     """The channel model of a scenario."""
     return BroadcastParams(**{f: s[f"broadcast.{f}"] for f in BroadcastParams.__dataclass_fields__})
-
-
-def mobility_params(s: Scenario) -> MobilityParams:
-    return MobilityParams(
-        model=s["devices.mobility"],
-        speed_min_mps=s["devices.speed_min_mps"],
-        speed_max_mps=s["devices.speed_max_mps"],
-        leg_s=s["devices.leg_s"],
-        pause_max_s=s["devices.pause_max_s"],
-    )
 
 
 def start_positions(s: Scenario) -> np.ndarray:
@@ -216,7 +207,7 @@ class World:
         self.devices.add(static_xy)
         if len(mobile_xy):
             rngs = streams(seed, ("device",), range(len(mobile_xy)), ("mobility", episode))
-            self.devices.add(mobile_xy, mobility_params(s), rngs)
+            self.devices.add(mobile_xy, make_mobility(s), rngs)
 
         self.channel = BroadcastChannel(self, broadcast_params(s), stream(seed, "channel", episode), trace_messages)
         jitter = s["uavs.start_jitter_s"]

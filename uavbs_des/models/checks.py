@@ -8,6 +8,8 @@ Each checker takes a raw value (as read from TOML) and returns it normalised, or
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 
@@ -17,6 +19,34 @@ class SubkeyError(ValueError):
     def __init__(self, subkey: str, message: str) -> None:
         self.subkey, self.message = subkey, message
         super().__init__(f"{subkey}: {message}")
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "required"
+
+
+#: Default of a parameter that must be given.
+REQUIRED: Any = _Required()
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter of an extension (an event type, a mobility model).
+
+    Attributes:
+        check: Checker returning the normalised value or raising ``ValueError(allowed)`` (the
+            checkers below: ``integer(0)``, ``number(0, 1)``, ...).
+        default: Its value when absent; :data:`REQUIRED` if it must be given; None if it is
+            optional without a value (the extension then decides, e.g. a random UAV).
+        unit: Unit, for the docs.
+        doc: Meaning, for the docs.
+    """
+
+    check: Callable[[Any], Any]
+    default: Any = REQUIRED
+    unit: str = ""
+    doc: str = ""
 
 
 # --- value checkers: each returns the normalised value or raises ValueError(allowed) ---------

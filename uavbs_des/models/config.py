@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from uavbs_des.models import constants as C
-from uavbs_des.models.checks import SubkeyError, boolean, choice, integer, number, numbers, points3, text
+from uavbs_des.models import mobility
+from uavbs_des.models.checks import REQUIRED, SubkeyError, boolean, choice, integer, number, numbers, points3, text
 from uavbs_des.models.event_types import check_events, cross_check
 from uavbs_des.models.goal import GOALS
 from uavbs_des.models.placement import PLACEMENTS
@@ -25,7 +26,8 @@ from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
 
 #: DQLSI, the paper's three baselines, and the cited papers' own IS and CQL (uavbs_des.models.baselines)
 METHODS = ("dqlsi", "cql", "is", "es", "is_mozaffari", "cql_centroid")
-MOBILITY_MODELS = ("random_walk", "random_waypoint")
+#: The built-in mobility models; others register themselves (uavbs_des.models.mobility)
+MOBILITY_MODELS = mobility.BUILT_INS
 LOSS_MODELS = ("iid", "gilbert_elliott")
 
 
@@ -124,11 +126,9 @@ SCHEMA: dict[str, Key] = {
     "devices.fresh_layout_each_episode": _k(
         boolean, False, "", "Draw a new initial layout in every episode (else one per run seed)."
     ),
-    "devices.mobility": _k(choice(*MOBILITY_MODELS), "random_walk", "", "Model of the mobile devices."),
-    "devices.speed_min_mps": _k(number(0, lo_open=True), 1.0, "m/s", "Lowest device speed."),
-    "devices.speed_max_mps": _k(number(0, lo_open=True), 5.0, "m/s", "Highest device speed."),
-    "devices.leg_s": _k(number(0, lo_open=True), 30.0, "s", "Duration of a random-walk leg."),
-    "devices.pause_max_s": _k(number(0), 10.0, "s", "Longest random-waypoint pause."),
+    "devices.mobility": _k(mobility.model_name, "random_walk", "", "Model of the mobile devices."),
+    # The built-in models' parameters; a registered model's own keys join a scenario that uses it.
+    **{k: _k(p.check, p.default, p.unit, p.doc) for k, p in mobility.scenario_keys(MOBILITY_MODELS).items()},
     "broadcast.message_bits": _k(integer(1), 32, "bit", "E, size of one connection-score message."),
     "broadcast.delay_s": _k(number(0), 0.0, "s", "Fixed one-way delay of every message."),
     "broadcast.delay_jitter_s": _k(number(0), 0.0, "s", "Extra delay, uniform in [0, jitter], per copy."),
@@ -284,7 +284,7 @@ def flatten_tables(table: Mapping[str, Any], prefix: str = "") -> Iterable[tuple
 
 
 def _check_key(source: str, key: str, value: Any) -> Any:
-    spec = SCHEMA.get(key)
+    spec = SCHEMA.get(key) or mobility.key_spec(key)
     if spec is None:
         near = difflib.get_close_matches(key, SCHEMA, n=1)
         hint = f" (did you mean {near[0]}?)" if near else ""
@@ -297,7 +297,22 @@ def _check_key(source: str, key: str, value: Any) -> Any:
         raise ScenarioError(source, key, f"must be {e}, got {value!r}") from None
 
 
+def _model_keys(s: Scenario) -> Scenario:
+    """``s`` with the defaults of the keys of the mobility models it uses that it lacks."""
+    v = s.values
+    used = [v["devices.mobility"]]
+    used += [t["mobility"] for t in v.get("events", []) if t["type"] == "device_surge" and t["mobility"] != "static"]
+    missing = {k: p for k, p in mobility.scenario_keys(used).items() if k not in v}
+    for key, p in missing.items():
+        if p.default is REQUIRED:
+            raise ScenarioError(s.source, key, "missing: the mobility model needs it")
+    if not missing:
+        return s
+    return Scenario({**v, **{k: p.default for k, p in missing.items()}}, s.source, s.overrides)
+
+
 def _cross_check(s: Scenario) -> Scenario:
+    s = _model_keys(s)
     v, src = s.values, s.source
     if v["uavs.altitude_min_m"] > v["uavs.altitude_max_m"]:
         raise ScenarioError(src, "uavs.altitude_min_m", "must not exceed uavs.altitude_max_m")

@@ -43,40 +43,23 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from uavbs_des.models.checks import SubkeyError, choice, integer, number, numbers, text
+from uavbs_des.models import mobility
+from uavbs_des.models.checks import REQUIRED, Param, SubkeyError, choice, integer, number, numbers, text
 
 #: Entry-point group through which installed packages can provide event types.
 ENTRY_POINT_GROUP = "uavbs_des.models.event_types"
 PHASES = ("all", "learn", "eval")
-SURGE_MOBILITY = ("static", "random_walk", "random_waypoint")
+#: The built-in values of a device_surge's mobility; any registered mobility model is allowed.
+SURGE_MOBILITY = ("static", *mobility.BUILT_INS)
 
 
-class _Required:
-    def __repr__(self) -> str:
-        return "required"
-
-
-#: Default of a parameter that must be given.
-REQUIRED: Any = _Required()
-
-
-@dataclass(frozen=True)
-class Param:
-    """One parameter of an event type.
-
-    Attributes:
-        check: Checker returning the normalised value or raising ``ValueError(allowed)`` (the
-            checkers of :mod:`uavbs_des.models.checks`: ``integer(0)``, ``number(0, 1)``, ...).
-        default: Its value when absent; :data:`REQUIRED` if it must be given; None if it is
-            optional without a value (the event then decides, e.g. a random UAV).
-        unit: Unit, for the docs.
-        doc: Meaning, for the docs.
-    """
-
-    check: Callable[[Any], Any]
-    default: Any = REQUIRED
-    unit: str = ""
-    doc: str = ""
+def _surge_mobility(v: Any) -> str:
+    if v == "static":
+        return v
+    try:
+        return mobility.model_name(v)
+    except ValueError as e:
+        raise ValueError(f"'static' or {e}") from None
 
 
 def _episodes(v: Any) -> list[int]:
@@ -510,14 +493,17 @@ class Jamming(_Impairing):
 class DeviceSurge(Event):
     """``count`` devices appear, uniform in a disc (clipped to the area), static or mobile.
 
-    Mobile ones move with the scenario's ``devices.*`` speeds, leg and pause parameters.
+    Mobile ones move by their model (:mod:`uavbs_des.models.mobility`) with its ``devices.*``
+    parameters.
     """
 
     params = {
         "count": Param(integer(1), REQUIRED, "", "Devices that appear."),
         "center_m": Param(_xy, REQUIRED, "m", "[x, y] of the crowd's centre."),
         "radius_m": Param(number(0), REQUIRED, "m", "Radius of the disc they appear in."),
-        "mobility": Param(choice(*SURGE_MOBILITY), "static", "", "static, random_walk or random_waypoint."),
+        "mobility": Param(
+            _surge_mobility, "static", "", "static, random_walk, random_waypoint or another registered mobility model."
+        ),
     }
 
     def check_scenario(self, scenario, n_slots):

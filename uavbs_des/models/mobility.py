@@ -1,21 +1,45 @@
-"""Kinematics of ground-device mobility, after Camp, Boleng & Davies (2002).
+"""Ground-device mobility: the registry of mobility models and the kinematics they share.
 
 Devices move in straight legs at constant velocity, so a device's position at any instant is
-``p0 + v (t - t0)`` (folded into the area for a random walk, :func:`reflected_positions`); the
-SimPy device actors (``actors.devices``) only wake when a leg ends.
+``p0 + v (t - t0)`` (folded into the area for a reflecting model, :func:`reflected_positions`);
+the SimPy device actors (``actors.devices``) only wake when a leg ends.
 
-* Random walk (RW): each leg draws a speed uniform in [v_min, v_max] and a direction uniform in
-  [0, 2 pi) and lasts a fixed time; a device that meets the border is reflected (the leg goes on
-  with the mirrored velocity).
-* Random waypoint (RWP): pause uniform in [0, pause_max], then travel at a speed uniform in
-  [v_min, v_max] to a destination uniform in the area, and repeat.
+A mobility model is a subclass of :class:`MobilityModel` registered by name with
+:func:`register_mobility`, the way scenario events are (:mod:`uavbs_des.models.event_types`). It
+declares its parameters (:attr:`MobilityModel.params`: scenario keys ``devices.<name>``, checked by
+the scenario loader like the keys of the schema) and yields its legs, pure numpy and no SimPy:
+
+* a *grouped* model (:attr:`MobilityModel.grouped`) drives a whole batch of devices from one
+  process: every device starts a new leg at the same instants (:meth:`MobilityModel.group_legs`);
+* any other model has one process per device (:meth:`MobilityModel.device_legs`).
+
+The built-in models, after Camp, Boleng & Davies (2002):
+
+* Random walk (``random_walk``, :class:`RandomWalk`): each leg draws a speed uniform in
+  [v_min, v_max] and a direction uniform in [0, 2 pi) and lasts a fixed time; a device that
+  meets the border is reflected (the leg goes on with the mirrored velocity), in closed form.
+* Random waypoint (``random_waypoint``, :class:`RandomWaypoint`): pause uniform in
+  [0, pause_max], then travel at a speed uniform in [v_min, v_max] to a destination uniform in
+  the area, and repeat.
+
+Installed packages can provide models through the entry-point group :data:`ENTRY_POINT_GROUP`;
+docs/EXTENDING.md walks through a new one.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from importlib.metadata import entry_points
+from typing import Any, ClassVar
 
 import numpy as np
+
+from uavbs_des.models.checks import Param, number
+
+#: Entry-point group through which installed packages can provide mobility models.
+ENTRY_POINT_GROUP = "uavbs_des.models.mobility"
 
 
 def positions_at(p0: np.ndarray, vel: np.ndarray, t0: np.ndarray, t: float) -> np.ndarray:
@@ -71,3 +95,224 @@ def random_waypoint_leg(
 def random_waypoint_pause(rng: np.random.Generator, pause_max_s: float) -> float:
     """Pause time (s) of RWP, uniform in [0, pause_max_s]."""
     return rng.uniform(0.0, pause_max_s) if pause_max_s > 0.0 else 0.0
+
+
+# --- the registry -----------------------------------------------------------------------------
+
+#: A leg: (start position (m), velocity (m/s), duration (s)); for a group, one row per device.
+Leg = tuple[Any, Any, float]
+
+
+class MobilityModel:
+    """Base class of mobility models.
+
+    Subclasses set :attr:`params`, :attr:`grouped` and :attr:`reflecting` and implement
+    :meth:`group_legs` (grouped) or :meth:`device_legs` (one process per device);
+    :func:`register_mobility` gives them their name. An instance holds its parameters as
+    attributes (``self.leg_s`` for the key ``devices.leg_s``) and the area.
+
+    The legs are Python generators: the device actor starts the leg yielded, waits its
+    duration, and asks for the next one, so a model reads the position at the end of a leg
+    through ``where()`` and draws from its streams in its own order.
+
+    Attributes:
+        name: The registered name, the value of ``devices.mobility`` (set by :func:`register_mobility`).
+        params: Its parameters: name -> :class:`~uavbs_des.models.checks.Param`; each is the
+            scenario key ``devices.<name>``. Models may share a parameter (the built-ins share
+            the speed range) if they declare the same :class:`Param`.
+        grouped: One process drives a batch of devices added together (their legs all end at
+            the same instants), as :meth:`group_legs`; else one process per device.
+        reflecting: The positions are the straight legs folded into the area in closed form
+            (:func:`reflected_positions`), so the model may ignore the border; else its legs
+            must stay inside the area.
+        width_m, height_m: The area (m).
+    """
+
+    name: ClassVar[str] = ""
+    params: ClassVar[Mapping[str, Param]] = {}
+    grouped: ClassVar[bool] = False
+    reflecting: ClassVar[bool] = False
+
+    def __init__(self, values: Mapping[str, Any], width_m: float, height_m: float) -> None:
+        self.width_m, self.height_m = width_m, height_m
+        for key, value in values.items():
+            setattr(self, key, value)
+
+    def group_legs(self, rngs: Sequence[np.random.Generator], where: Callable[[], np.ndarray]) -> Iterator[Leg]:
+        """The legs of a batch of devices (grouped models).
+
+        Args:
+            rngs: One random stream per device of the batch.
+            where: Positions (m, shape (K, 2)) of the batch now.
+
+        Yields:
+            (positions (K, 2), velocities (K, 2), duration (s)) of each next leg of the batch.
+        """
+        raise NotImplementedError
+
+    def device_legs(self, rng: np.random.Generator, where: Callable[[], tuple[float, float]]) -> Iterator[Leg]:
+        """The legs of one device (models that are not grouped).
+
+        Args:
+            rng: The device's random stream.
+            where: Position (x, y) in m of the device now.
+
+        Yields:
+            (position, velocity, duration (s)) of each next leg.
+        """
+        raise NotImplementedError
+
+
+#: Mobility models by name.
+REGISTRY: dict[str, type[MobilityModel]] = {}
+_plugins_loaded = False
+
+
+def register_mobility(name: str, replace: bool = False) -> Callable[[type[MobilityModel]], type[MobilityModel]]:
+    """Class decorator registering a mobility model under ``name``.
+
+    Args:
+        name: The value of ``devices.mobility`` (and of a ``device_surge``'s ``mobility``).
+        replace: Allow replacing another class registered under the same name.
+
+    Raises:
+        ValueError: ``name`` is taken by another class (and not ``replace``), or a parameter is
+            declared differently by another model.
+        TypeError: The class is not a subclass of :class:`MobilityModel`.
+    """
+
+    def deco(cls: type[MobilityModel]) -> type[MobilityModel]:
+        if not (isinstance(cls, type) and issubclass(cls, MobilityModel)):
+            raise TypeError(f"mobility model {name!r} must be a subclass of uavbs_des.models.mobility.MobilityModel")
+        if not name.isidentifier() or name == "static":
+            raise ValueError(f"mobility model name {name!r} must be an identifier other than 'static'")
+        old = REGISTRY.get(name)
+        if old is not None and old is not cls and not replace:
+            raise ValueError(f"mobility model {name!r} is already registered ({old.__module__}.{old.__qualname__})")
+        for key, spec in cls.params.items():
+            for other in REGISTRY.values():
+                theirs = other.params.get(key)
+                if other is not old and theirs is not None and theirs != spec:
+                    raise ValueError(
+                        f"mobility model {name!r}: parameter devices.{key} is declared differently by {other.name!r}"
+                    )
+        cls.name = name
+        REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def unregister_mobility(name: str) -> None:
+    """Remove a mobility model (for tests and notebooks)."""
+    REGISTRY.pop(name, None)
+
+
+def _load_plugins() -> None:
+    global _plugins_loaded
+    if not _plugins_loaded:
+        _plugins_loaded = True
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name not in REGISTRY:
+                register_mobility(ep.name)(ep.load())
+
+
+def lookup(name: str) -> type[MobilityModel] | None:
+    """The model registered as ``name`` (installed plugins included), or None."""
+    if name not in REGISTRY:
+        _load_plugins()
+    return REGISTRY.get(name)
+
+
+def model_name(v: Any) -> str:
+    """Checker of ``devices.mobility``: the name of a registered model."""
+    if isinstance(v, str) and lookup(v) is not None:
+        return v
+    near = difflib.get_close_matches(str(v), REGISTRY, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    raise ValueError(f"one of {', '.join(repr(a) for a in REGISTRY)}{hint}")
+
+
+def scenario_keys(names: Iterable[str]) -> dict[str, Param]:
+    """The scenario keys (``devices.<param>``) of the models ``names``, in declaration order."""
+    out: dict[str, Param] = {}
+    for name in names:
+        cls = lookup(name)
+        if cls is not None:
+            out.update({f"devices.{k}": p for k, p in cls.params.items()})
+    return out
+
+
+def key_spec(key: str) -> Param | None:
+    """The declaration of scenario key ``key`` if a registered model has it as a parameter."""
+    _load_plugins()
+    prefix, _, leaf = key.partition(".")
+    if prefix != "devices":
+        return None
+    return next((cls.params[leaf] for cls in REGISTRY.values() if leaf in cls.params), None)
+
+
+def make_mobility(scenario: Any, name: str | None = None) -> MobilityModel:
+    """The mobility model ``name`` (default: the scenario's ``devices.mobility``) with its
+    parameters from the scenario.
+
+    Args:
+        scenario: A :class:`uavbs_des.models.config.Scenario`, or its values (dotted key -> value).
+        name: A registered model.
+    """
+    v = scenario if isinstance(scenario, Mapping) else scenario.values
+    cls = lookup(name or v["devices.mobility"])
+    if cls is None:  # a model unregistered after the scenario was validated
+        raise ValueError(f"unknown mobility model {name or v['devices.mobility']!r}")
+    return cls({k: v[f"devices.{k}"] for k in cls.params}, v["area.width_m"], v["area.height_m"])
+
+
+# --- the built-in models ----------------------------------------------------------------------
+
+SPEED_MIN = Param(number(0, lo_open=True), 1.0, "m/s", "Lowest device speed.")
+SPEED_MAX = Param(number(0, lo_open=True), 5.0, "m/s", "Highest device speed.")
+
+
+@register_mobility("random_walk")
+class RandomWalk(MobilityModel):
+    """Random walk: every ``leg_s`` each device draws a new velocity from its own stream
+    (:func:`random_walk_velocity`), reflected at the border in closed form."""
+
+    params = {
+        "speed_min_mps": SPEED_MIN,
+        "speed_max_mps": SPEED_MAX,
+        "leg_s": Param(number(0, lo_open=True), 30.0, "s", "Duration of a random-walk leg."),
+    }
+    grouped = True
+    reflecting = True
+
+    def group_legs(self, rngs, where):
+        while True:
+            vel = [random_walk_velocity(rng, self.speed_min_mps, self.speed_max_mps) for rng in rngs]
+            yield where(), vel, self.leg_s
+
+
+@register_mobility("random_waypoint")
+class RandomWaypoint(MobilityModel):
+    """Random waypoint: a pause (:func:`random_waypoint_pause`), then a travel leg to a
+    destination uniform in the area (:func:`random_waypoint_leg`), and again."""
+
+    params = {
+        "speed_min_mps": SPEED_MIN,
+        "speed_max_mps": SPEED_MAX,
+        "pause_max_s": Param(number(0), 10.0, "s", "Longest random-waypoint pause."),
+    }
+
+    def device_legs(self, rng, where):
+        w, h = self.width_m, self.height_m
+        while True:
+            pause = random_waypoint_pause(rng, self.pause_max_s)
+            if pause > 0.0:
+                yield where(), (0.0, 0.0), pause
+            pos = np.clip(where(), 0.0, [w, h])  # a destination up to rounding
+            vel, travel = random_waypoint_leg(rng, pos, w, h, self.speed_min_mps, self.speed_max_mps)
+            yield pos, vel, travel
+
+
+#: The models of this module, in the order of the scenario keys they declare.
+BUILT_INS = ("random_walk", "random_waypoint")
