@@ -8,8 +8,8 @@ One decision of period delta_t, at instants t, t + delta_t, ...:
    drawing P(V) from the battery -- if the battery runs out the UAV dies at that exact instant;
 3. at t + delta_t (normal phase): measure the own score and broadcast it;
 4. at t + delta_t (late phase, see :mod:`actors.timing`): read the neighbour scores received,
-   compute the reward of Eq. 8, ask the policy whether the agent has reached its goal, and hand
-   the transition (terminal if so) to the policy.
+   compute the reward (the scenario's strategy, Eq. 8 by default), ask the policy whether the
+   agent has reached its goal, and hand the transition (terminal if so) to the policy.
 
 Once at its goal the agent holds: it hovers where it is (drawing hover power), keeps serving
 and broadcasting its score every period, and neither decides nor learns, until the episode ends
@@ -32,7 +32,7 @@ from actors.battery import Battery
 from actors.broadcast import Inbox
 from actors.timing import Late
 from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
-from uavbs_des.models.reward import comparable_local_totals, dqlsi_reward, flying_scores
+from uavbs_des.models.reward import flying_scores
 
 if TYPE_CHECKING:
     from actors.world import World
@@ -194,8 +194,7 @@ class UAV:
             next_obs = self.observe(step + 1, score)
             # e_t of Eq. 8: the paper's "average energy" (energy so far per decision), or the step's.
             e = rec.energy_j / rec.steps if average else energy
-            total, prev_total = comparable_local_totals(obs, next_obs)
-            reward = dqlsi_reward(score, obs.score, total, prev_total, e, e if prev_e is None else prev_e)
+            reward = w.reward(obs, next_obs, e, e if prev_e is None else prev_e)
             if self._goal_reached is not None and self._goal_reached(next_obs):
                 next_obs = replace(next_obs, at_goal=True)
             self.policy.learn(obs, action, reward, next_obs)

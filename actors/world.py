@@ -29,6 +29,7 @@ from uavbs_des.models.mobility import make_mobility
 from uavbs_des.models.placement import place_devices
 from uavbs_des.models.policy import Policy
 from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.models.reward import Reward, make_reward
 from uavbs_des.models.streams import stream, streams
 
 
@@ -172,6 +173,8 @@ class World:
         self.max_steps = s["learning.max_steps"]
         self.max_age_s = s["broadcast.max_age_s"]
         self.average_energy_term = s["learning.energy_term"] == "average"
+        #: The reward of a transition (the scenario's strategy, learning.reward).
+        self.reward: Reward = make_reward(s)
         self.radio = radio_params(s)
         rotor = rotor_params(s)
         self.power_move_w = float(propulsion_power(self.speed_mps, rotor))

@@ -6,8 +6,8 @@ Each UAV actor runs with an :class:`ExternalControl` policy: when the UAV asks f
 it gets a SimPy event back and hovers until the event fires. :meth:`UAVBSParallelEnv.step`
 fires every pending event with that agent's action and advances the world's SimPy clock,
 event by event, until every agent still flying has asked for its next decision or has left --
-one decision period of simulated time. The reward (the paper's Eq. 8) is the one the UAV actor
-computes and hands to its policy.
+one decision period of simulated time. The reward (the scenario's ``learning.reward``, the
+paper's Eq. 8 by default) is the one the UAV actor computes and hands to its policy.
 
     from uavbs_des.env import parallel_env
     env = parallel_env("scenarios/paper/static.toml", {"uavs.battery_j": 5000})

@@ -23,6 +23,7 @@ from uavbs_des.models.event_types import check_events, cross_check
 from uavbs_des.models.goal import GOALS
 from uavbs_des.models.placement import PLACEMENTS
 from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
+from uavbs_des.models.reward import reward_name
 
 #: DQLSI, the paper's three baselines, and the cited papers' own IS and CQL (uavbs_des.models.baselines)
 METHODS = ("dqlsi", "cql", "is", "es", "is_mozaffari", "cql_centroid")
@@ -177,6 +178,12 @@ SCHEMA: dict[str, Key] = {
         "",
         "e_t of Eq. 8: average (energy so far / decisions, the paper's 'average energy') or step "
         "(the energy of the last step).",
+    ),
+    "learning.reward": _k(
+        reward_name,
+        "dqlsi",
+        "",
+        "Reward of a transition: dqlsi (Eq. 8) or a registered reward (docs/EXTENDING.md).",
     ),
     "learning.learning_rate": _k(number(0, 1, lo_open=True), 0.1, "", "alpha of Eq. 7."),
     "learning.discount": _k(number(0, 1), 0.95, "", "gamma of Eq. 7."),

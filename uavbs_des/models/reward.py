@@ -1,10 +1,28 @@
-"""The DQLSI reward (paper Eq. 8)."""
+"""The reward of a transition: a strategy the scenario chooses, DQLSI's Eq. 8 by default.
+
+The UAV actor (``actors.uav``) hands each transition's two observations and energies to the
+scenario's :class:`Reward` (``learning.reward``, built by :func:`make_reward`) and passes what it
+returns to the policy's ``learn``. A reward is a subclass of :class:`Reward` registered by name
+with :func:`register_reward`, the way events and mobility models are; installed packages can
+provide rewards through the entry-point group :data:`ENTRY_POINT_GROUP`. The default,
+:class:`DQLSIReward` (``dqlsi``), is the paper's Eq. 8 (:func:`dqlsi_reward`) over the
+neighbours held at both instants (:func:`comparable_local_totals`); docs/EXTENDING.md walks
+through a new one.
+"""
 
 from __future__ import annotations
+
+import difflib
+from collections.abc import Callable, Mapping
+from importlib.metadata import entry_points
+from typing import Any, ClassVar
 
 import numpy as np
 
 from uavbs_des.models.policy import Observation
+
+#: Entry-point group through which installed packages can provide rewards.
+ENTRY_POINT_GROUP = "uavbs_des.models.reward"
 
 
 def dqlsi_reward(
@@ -56,3 +74,116 @@ def comparable_local_totals(prev: Observation, now: Observation) -> tuple[float,
     b = flying_scores(now.neighbour_distances_m, now.neighbour_scores)
     both = ~np.isnan(a) & ~np.isnan(b)
     return float(now.score) + float(b[both].sum()), float(prev.score) + float(a[both].sum())
+
+
+# --- the strategy and its registry -----------------------------------------------------------
+
+
+class Reward:
+    """Base class of rewards: the reward of one transition of one agent.
+
+    A subclass implements :meth:`__call__`; :func:`register_reward` gives it its name. It is
+    built once per episode from the scenario's values (:func:`make_reward`), so it can read the
+    keys it needs in ``__init__``, and it is shared by every agent of the episode (``now.agent``
+    says whose transition it is).
+
+    Attributes:
+        name: The registered name, the value of ``learning.reward``.
+    """
+
+    name: ClassVar[str] = ""
+
+    def __init__(self, scenario: Mapping[str, Any]) -> None:
+        """Args: scenario: the scenario's values (dotted key -> value)."""
+
+    def __call__(self, prev: Observation, now: Observation, energy_j: float, prev_energy_j: float) -> float:
+        """The reward of the transition from ``prev`` to ``now``.
+
+        Args:
+            prev: The observation the agent acted on (its decision at t-1).
+            now: The observation after the step (t), before the goal is checked.
+            energy_j: e_t, the energy term of the step just flown (J): the step's energy or the
+                energy so far per decision (``learning.energy_term``).
+            prev_energy_j: e_{t-1} (J); at the first decision, e_t.
+        """
+        raise NotImplementedError
+
+
+#: Rewards by name.
+REGISTRY: dict[str, type[Reward]] = {}
+_plugins_loaded = False
+
+
+def register_reward(name: str, replace: bool = False) -> Callable[[type[Reward]], type[Reward]]:
+    """Class decorator registering a reward under ``name``.
+
+    Args:
+        name: The value of ``learning.reward``.
+        replace: Allow replacing another class registered under the same name.
+
+    Raises:
+        ValueError: ``name`` is taken by another class (and not ``replace``).
+        TypeError: The class is not a subclass of :class:`Reward`.
+    """
+
+    def deco(cls: type[Reward]) -> type[Reward]:
+        if not (isinstance(cls, type) and issubclass(cls, Reward)):
+            raise TypeError(f"reward {name!r} must be a subclass of uavbs_des.models.reward.Reward")
+        if not name.isidentifier():
+            raise ValueError(f"reward name {name!r} must be an identifier")
+        old = REGISTRY.get(name)
+        if old is not None and old is not cls and not replace:
+            raise ValueError(f"reward {name!r} is already registered ({old.__module__}.{old.__qualname__})")
+        cls.name = name
+        REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def unregister_reward(name: str) -> None:
+    """Remove a reward (for tests and notebooks)."""
+    REGISTRY.pop(name, None)
+
+
+def lookup(name: str) -> type[Reward] | None:
+    """The reward registered as ``name`` (installed plugins included), or None."""
+    global _plugins_loaded
+    if name not in REGISTRY and not _plugins_loaded:
+        _plugins_loaded = True
+        for ep in entry_points(group=ENTRY_POINT_GROUP):
+            if ep.name not in REGISTRY:
+                register_reward(ep.name)(ep.load())
+    return REGISTRY.get(name)
+
+
+def reward_name(v: Any) -> str:
+    """Checker of ``learning.reward``: the name of a registered reward."""
+    if isinstance(v, str) and lookup(v) is not None:
+        return v
+    near = difflib.get_close_matches(str(v), REGISTRY, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    raise ValueError(f"one of {', '.join(repr(a) for a in REGISTRY)}{hint}")
+
+
+def make_reward(scenario: Any) -> Reward:
+    """The scenario's reward (``learning.reward``), built from its values.
+
+    Args:
+        scenario: A :class:`uavbs_des.models.config.Scenario`, or its values (dotted key -> value).
+    """
+    v = scenario if isinstance(scenario, Mapping) else scenario.values
+    cls = lookup(v["learning.reward"])
+    if cls is None:  # a reward unregistered after the scenario was validated
+        raise ValueError(f"unknown reward {v['learning.reward']!r}")
+    return cls(v)
+
+
+@register_reward("dqlsi")
+class DQLSIReward(Reward):
+    """DQLSI's reward, Eq. 8 (:func:`dqlsi_reward`), with C^o over the neighbours held at both
+    instants (:func:`comparable_local_totals`)."""
+
+    def __call__(self, prev: Observation, now: Observation, energy_j: float, prev_energy_j: float) -> float:
+        total, prev_total = comparable_local_totals(prev, now)
+        return dqlsi_reward(now.score, prev.score, total, prev_total, energy_j, prev_energy_j)
