@@ -1,8 +1,38 @@
-"""Helpers shared by the tests (import them with ``from conftest import ...``)."""
+"""Helpers shared by the tests (import them with ``from conftest import ...``).
+
+* :func:`scenario`: the one scenario builder -- the defaults, then a test file's own small base,
+  then the test's overrides, all as dotted keys, validated like a scenario file.
+* :class:`Scripted` and :class:`RandomActions`: the stub policies (the
+  :class:`uavbs_des.models.policy.Policy` protocol) that fly fixed or random actions and record
+  what they are given.
+* :func:`load_example`: a worked example of ``scenarios/examples/`` imported as a module.
+* :func:`canon`: rows with NaN made comparable.
+"""
 
 from __future__ import annotations
 
+import importlib.util
 import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from uavbs_des.models.config import Scenario, defaults
+from uavbs_des.models.policy import ACTIONS, STATIONARY, Observation
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_example(name: str) -> ModuleType:
+    """Import ``scenarios/examples/<name>.py`` (a fresh module each call: it runs the file)."""
+    path = ROOT / "scenarios" / "examples" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def canon(rows):
@@ -12,3 +42,52 @@ def canon(rows):
         items = r.items() if isinstance(r, dict) else enumerate(r)
         out.append({k: ("nan" if isinstance(v, float) and math.isnan(v) else v) for k, v in items})
     return out
+
+
+def scenario(base: Mapping[str, Any] | None = None, /, **overrides: Any) -> Scenario:
+    """A validated scenario: the defaults, then ``base``, then ``overrides`` (dotted keys).
+
+    Dotted keys are not Python names, so pass them unpacked: ``scenario(SMALL, **{"uavs.count": 3})``.
+    """
+    return defaults().with_overrides({**(base or {}), **overrides})
+
+
+class Scripted:
+    """A policy that cycles through fixed actions (by the observation's step) and records what
+    it is given.
+
+    Attributes:
+        seen: The observations given to ``act``, in order.
+        after: The ``next_obs`` given to ``learn``, in order.
+        rewards: The rewards given to ``learn``, in order.
+    """
+
+    def __init__(self, actions: Sequence[int] = (STATIONARY,)) -> None:
+        self.actions = list(actions)
+        self.seen: list[Observation] = []
+        self.after: list[Observation] = []
+        self.rewards: list[float] = []
+
+    def begin_episode(self, episode: int, learning: bool) -> None:
+        pass
+
+    def act(self, obs: Observation) -> int:
+        self.seen.append(obs)
+        return self.actions[obs.step % len(self.actions)]
+
+    def learn(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
+        self.after.append(next_obs)
+        self.rewards.append(reward)
+
+
+class RandomActions(Scripted):
+    """A policy that acts uniformly at random from its own seeded stream and records what it is
+    given (as :class:`Scripted`)."""
+
+    def __init__(self, seed: int) -> None:
+        super().__init__()
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: Observation) -> int:
+        self.seen.append(obs)
+        return int(self.rng.integers(len(ACTIONS)))

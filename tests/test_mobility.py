@@ -11,8 +11,14 @@ import math
 
 import numpy as np
 import pytest
+import simpy
+from conftest import Scripted, load_example, scenario
 
+from actors.devices import DeviceField
+from actors.world import World, initial_devices
 from uavbs_des.models import mobility as mob
+from uavbs_des.models.checks import number
+from uavbs_des.models.config import MOBILITY_MODELS, SCHEMA, ScenarioError, defaults, from_mapping
 
 # The chained-legs reference: a straight leg to the border, then the velocity mirrored there.
 # A point this close to the border counts as on it (legs end there up to rounding).
@@ -352,3 +358,162 @@ def test_rwp_with_pauses_chains_pause_legs():
     assert still[::2].all() and not still[1::2].any()
     assert dur[still].max() <= 10.0
     assert 0.0 < dur[still].mean() < 10.0
+
+
+# --- the registry of mobility models ------------------------------------------------------------
+
+
+class RecordingField(DeviceField):
+    """A DeviceField that records every leg it starts: (device(s), position, velocity, time)."""
+
+    def __init__(self, *args) -> None:
+        super().__init__(*args)
+        self.record = []
+
+    def set_leg(self, i, pos, vel) -> None:
+        super().set_leg(i, pos, vel)
+        self.record.append((i, np.array(pos, dtype=float), np.array(vel, dtype=float), self.env.now))
+
+
+def test_the_built_in_models_declare_the_device_keys_of_the_schema():
+    assert mob.BUILT_INS == MOBILITY_MODELS == ("random_walk", "random_waypoint")
+    assert mob.REGISTRY["random_walk"] is mob.RandomWalk and mob.REGISTRY["random_waypoint"] is mob.RandomWaypoint
+    assert list(mob.scenario_keys(mob.BUILT_INS)) == [
+        "devices.speed_min_mps",
+        "devices.speed_max_mps",
+        "devices.leg_s",
+        "devices.pause_max_s",
+    ]
+    for key, p in mob.scenario_keys(mob.BUILT_INS).items():
+        assert SCHEMA[key].default == p.default and SCHEMA[key].check is p.check and SCHEMA[key].doc == p.doc
+    assert (mob.RandomWalk.grouped, mob.RandomWalk.reflecting) == (True, True)
+    assert (mob.RandomWaypoint.grouped, mob.RandomWaypoint.reflecting) == (False, False)
+    m = mob.make_mobility(defaults().with_overrides({"devices.leg_s": 12.0, "area.width_m": 800.0}))
+    assert isinstance(m, mob.RandomWalk) and (m.leg_s, m.speed_max_mps, m.width_m, m.height_m) == (12.0, 5.0, 800, 1000)
+
+
+def test_the_field_drives_random_waypoint_with_the_reference_draws():
+    # The model's legs through the SimPy driver are the reference driver's, draw for draw.
+    w = h = 1000.0
+    legs = Legs([500.0, 500.0])
+    drive_random_waypoint(np.random.default_rng(9), legs, w, h, 1.0, 5.0, 10.0, 30)
+    ref_p0, ref_vel, ref_t0, _ = legs.arrays()
+    env = simpy.Environment()
+    field = RecordingField(env, w, h)
+    model = mob.make_mobility(defaults().with_overrides({"devices.mobility": "random_waypoint"}))
+    field.add([[500.0, 500.0]], model, [np.random.default_rng(9)])
+    env.run(until=ref_t0[-1] + 1e-9)
+    assert len(field.record) == len(ref_t0)
+    np.testing.assert_array_equal(np.array([r[1] for r in field.record]), ref_p0)
+    np.testing.assert_array_equal(np.array([r[2] for r in field.record]), ref_vel)
+    np.testing.assert_allclose([r[3] for r in field.record], ref_t0, rtol=0, atol=1e-9)
+
+
+def test_the_field_drives_random_walk_as_one_process_per_batch():
+    env = simpy.Environment()
+    field = RecordingField(env, 1000.0, 1000.0)
+    model = mob.make_mobility(defaults().with_overrides({"devices.leg_s": 7.0}))
+    rngs = [np.random.default_rng(k) for k in range(5)]
+    field.add(np.full((5, 2), 500.0), model, rngs)
+    env.run(until=20.0)
+    assert [r[3] for r in field.record] == [0.0, 7.0, 14.0]  # one leg of all five at a time
+    again = [np.random.default_rng(k) for k in range(5)]
+    for _, _, vel, _ in field.record:  # each device from its own stream, in device order
+        assert vel.tolist() == [list(mob.random_walk_velocity(r, 1.0, 5.0)) for r in again]
+
+
+def test_registration_rules():
+    class Still(mob.MobilityModel):
+        def device_legs(self, rng, where):
+            while True:
+                yield where(), (0.0, 0.0), 1e9
+
+    with pytest.raises(ValueError, match="already registered"):
+        mob.register_mobility("random_walk")(Still)
+    with pytest.raises(ValueError, match="other than 'static'"):
+        mob.register_mobility("static")(Still)
+    with pytest.raises(TypeError, match="subclass"):
+        mob.register_mobility("nothing")(object)
+
+    class ClashingSpeed(Still):
+        params = {"speed_min_mps": mob.Param(number(0), 2.0, "m/s", "another default")}
+
+    with pytest.raises(ValueError, match="devices.speed_min_mps is declared differently"):
+        mob.register_mobility("clashing")(ClashingSpeed)
+    assert "clashing" not in mob.REGISTRY
+    with pytest.raises(ScenarioError, match="devices.mobility: must be one of 'random_walk', 'random_waypoint'"):
+        from_mapping({"devices": {"mobility": "random_jump"}})
+
+
+@pytest.fixture(scope="module")
+def gm():
+    """The worked example scenarios/examples/gauss_markov.py, registered for this module's tests."""
+    mod = load_example("gauss_markov")
+    yield mod
+    mob.unregister_mobility("gauss_markov")
+
+
+def test_a_model_s_keys_join_only_the_scenarios_that_use_it(gm):
+    assert mob.REGISTRY["gauss_markov"] is gm.GaussMarkov
+    plain = from_mapping({"devices": {"mobile": 10}})
+    assert not any(k.startswith("devices.gm_") for k in plain.values)  # other outputs unchanged
+    s = from_mapping({"devices": {"mobile": 10, "mobility": "gauss_markov", "gm_alpha": 0.5}})
+    assert (s["devices.gm_alpha"], s["devices.gm_step_s"], s["devices.gm_mean_speed_mps"]) == (0.5, 5.0, 3.0)
+    assert s.nested()["devices"]["gm_direction_sd_rad"] == 0.5
+    switched = plain.with_overrides({"devices.mobility": "gauss_markov"})
+    assert switched["devices.gm_alpha"] == 0.75
+    surge = [{"type": "device_surge", "at_s": 1.0, "count": 5, "center_m": [500, 500], "radius_m": 50}]
+    surge[0]["mobility"] = "gauss_markov"
+    assert from_mapping({"events": surge})["devices.gm_step_s"] == 5.0  # used by an event only
+    with pytest.raises(ScenarioError, match=r"devices.gm_alpha: must be a number >= 0 and <= 1, got 1.5"):
+        from_mapping({"devices": {"mobility": "gauss_markov", "gm_alpha": 1.5}})
+    with pytest.raises(ScenarioError, match=r"\[0\].mobility: must be 'static' or one of 'random_walk'"):
+        from_mapping({"events": [{**surge[0], "mobility": "gauss_markow"}]})
+
+
+def gm_field(gm, n: int, **overrides):
+    s = defaults().with_overrides({"devices.mobility": "gauss_markov", **overrides})
+    env = simpy.Environment()
+    field = RecordingField(env, s["area.width_m"], s["area.height_m"])
+    rngs = [np.random.default_rng([4, k]) for k in range(n)]
+    start = np.column_stack([np.linspace(100.0, 900.0, n), np.linspace(900.0, 100.0, n)])
+    field.add(start, mob.make_mobility(s), rngs)
+    return env, field, start
+
+
+def test_gauss_markov_with_full_memory_flies_straight_lines_folded_into_the_area(gm):
+    env, field, start = gm_field(gm, 20, **{"devices.gm_alpha": 1.0, "devices.gm_mean_speed_mps": 9.0})
+    env.run(until=433.3)  # many reflections
+    _, _, v0, _ = field.record[0]
+    assert len(field.record) == 87 and np.allclose(np.hypot(*v0.T), 9.0)
+    np.testing.assert_allclose(field.positions(), mob.reflected_positions(start, v0, np.zeros(20), 433.3, 1e3, 1e3))
+    assert (field.positions() >= 0.0).all() and (field.positions() <= 1000.0).all()
+
+
+def test_gauss_markov_speed_has_the_memory_and_spread_it_declares(gm):
+    alpha, n, steps = 0.6, 400, 40
+    env, field, _ = gm_field(gm, n, **{"devices.gm_alpha": alpha, "devices.gm_speed_sd_mps": 1.0})
+    env.run(until=5.0 * steps - 1.0)
+    speed = np.array([np.hypot(*vel.T) for _, _, vel, _ in field.record])[10:]  # (steps, n), after burn-in
+    a, b = speed[:-1].ravel() - 3.0, speed[1:].ravel() - 3.0
+    # Stationary: mean 3 m/s, sd 1 m/s, lag-1 autocorrelation alpha (|speed| = speed but 0.1 %).
+    assert abs(speed.mean() - 3.0) < 4 * 1.0 / math.sqrt(speed.size / ((1 + alpha) / (1 - alpha)))
+    assert speed.std() == pytest.approx(1.0, abs=0.03)
+    assert (a * b).mean() / (a * a).mean() == pytest.approx(alpha, abs=0.03)
+    assert (field.positions() >= 0.0).all() and (field.positions() <= 1000.0).all()
+
+
+def test_gauss_markov_devices_in_an_episode(gm):
+    s = scenario({"devices.mobile": 30, "devices.static": 10, "learning.max_steps": 20, "devices.gm_step_s": 2.0},
+                 **{"devices.mobility": "gauss_markov"})  # fmt: skip
+    worlds = [World(s, 3, 0, [Scripted() for _ in range(4)], False) for _ in range(2)]
+    for w in worlds:
+        w.run()
+    a, b = (w.devices.positions() for w in worlds)
+    np.testing.assert_array_equal(a, b)  # one seed, one path
+    start = initial_devices(s, 3, 0)[1]
+    moved = np.hypot(*(a[10:] - start).T)  # the 30 mobile devices come after the 10 static ones
+    # Folding into the area never lengthens a displacement: at most 20 s at 3 + 6 sd m/s.
+    assert (moved > 0.0).all() and (moved < 20.0 * 9.0).all()
+    assert worlds[0].devices.legs == 30 * 11  # a leg per device at 0, 2, ..., 20 s (the episode ends at 20 s)
+    assert (a >= 0.0).all() and (a <= 1000.0).all()

@@ -1,10 +1,23 @@
 """The DQLSI reward, paper Eq. 8: R = coop + (e_{t-1} - e_t)/(e_t + e_{t-1}) + own."""
 
+import numpy as np
 import pytest
+from conftest import Scripted, load_example, scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavbs_des.models.reward import dqlsi_reward
+from actors.world import World
+from uavbs_des.models.config import ScenarioError, defaults, from_mapping
+from uavbs_des.models.policy import ACTIONS, Observation
+from uavbs_des.models.reward import (
+    REGISTRY,
+    DQLSIReward,
+    Reward,
+    dqlsi_reward,
+    make_reward,
+    register_reward,
+    unregister_reward,
+)
 
 
 def r(score, prev_score, local, prev_local, e, prev_e):
@@ -60,3 +73,94 @@ def test_reward_structure(score, prev, local, prev_local, e, prev_e):
         assert energy == pytest.approx((prev_e - e) / (e + prev_e), abs=1e-9)
     else:
         assert energy == 0.0
+
+
+# --- the reward as a strategy -------------------------------------------------------------------
+
+SMALL = {
+    "uavs.count": 3,
+    "uavs.start_positions_m": [[300.0, 300.0, 200.0], [500.0, 300.0, 260.0], [300.0, 500.0, 320.0]],
+    "devices.static": 60,
+    "learning.max_steps": 12,
+    "learning.goal": "none",
+}
+
+
+def observation(score: int, scores, distances=(100.0, 100.0), h_m: float = 200.0) -> Observation:
+    return Observation(
+        agent=0,
+        time_s=0.0,
+        step=0,
+        position_m=np.array([100.0, 100.0, h_m]),
+        neighbour_distances_m=np.array(distances, float),
+        score=score,
+        neighbour_scores=np.array(scores, float),
+        neighbour_ages_s=np.zeros(len(scores)),
+        energy_used_j=0.0,
+        battery_j=1.0,
+        local_total=0.0,
+    )
+
+
+def test_the_default_strategy_is_eq_8_over_the_neighbours_held_at_both_instants():
+    assert defaults()["learning.reward"] == "dqlsi"
+    reward = make_reward(defaults())
+    assert type(reward) is DQLSIReward and REGISTRY["dqlsi"] is DQLSIReward
+    # Neighbour 1's first score arrives at t: it is left out of both C^o, 10 + 20 against 8 + 25.
+    prev, now = observation(8, (25.0, np.nan)), observation(10, (20.0, 30.0))
+    # own +1 (8 -> 10), coop -1 (C^o fell from 33 to 30), energy (150 - 126) / 276
+    assert reward(prev, now, 126.0, 150.0) == r(10, 8, 30.0, 33.0, 126.0, 150.0) == -1 + 24 / 276 + 1
+
+
+def test_an_unknown_reward_is_a_one_line_error_naming_the_key():
+    with pytest.raises(ScenarioError, match=r"learning.reward: must be one of 'dqlsi'.*got 'dqlis'"):
+        from_mapping({"learning": {"reward": "dqlis"}})
+    with pytest.raises(TypeError, match="subclass"):
+        register_reward("nothing")(object)
+    with pytest.raises(ValueError, match="already registered"):
+        register_reward("dqlsi")(type("Other", (DQLSIReward,), {}))
+
+
+def test_the_uav_learns_from_the_scenario_s_reward():
+    class Steps(Reward):
+        """The agent's decision count: tells which transition the UAV handed over."""
+
+        def __call__(self, prev, now, energy_j, prev_energy_j):
+            return float(now.step)
+
+    register_reward("steps_for_test")(Steps)
+    try:
+        s = scenario(SMALL, **{"learning.reward": "steps_for_test"})
+        policies = [Scripted() for _ in range(3)]
+        world = World(s, 1, 0, policies, False)
+        world.run()
+    finally:
+        unregister_reward("steps_for_test")
+    for p, u in zip(policies, world.uavs, strict=True):
+        assert p.rewards == [float(k) for k in range(1, 13)]
+        assert u.record.reward == sum(range(1, 13))
+
+
+@pytest.fixture(scope="module")
+def altitude():
+    """The worked example scenarios/examples/altitude_reward.py, registered for this module."""
+    mod = load_example("altitude_reward")
+    yield mod
+    unregister_reward("altitude_penalty")
+
+
+def test_the_altitude_reward_is_eq_8_minus_the_height_in_the_band(altitude):
+    # The same scripted flights (up, up, down, right, ...) under each reward: the same
+    # observations, and rewards that differ by exactly the penalty of the height after the step.
+    up, down, right = (ACTIONS.index(a) for a in ("up", "down", "right"))
+    runs = {}
+    for name in ("dqlsi", "altitude_penalty"):
+        policies = [Scripted([up, up, down, right]) for _ in range(3)]
+        World(scenario(SMALL, **{"learning.reward": name}), 4, 0, policies, False).run()
+        runs[name] = policies
+    for plain, penalised in zip(runs["dqlsi"], runs["altitude_penalty"], strict=True):
+        heights = np.array([o.position_m[2] for o in penalised.after])
+        assert [o.position_m.tolist() for o in plain.after] == [o.position_m.tolist() for o in penalised.after]
+        assert len(set(heights)) > 2  # the band is crossed
+        expected = np.array(plain.rewards) - 0.5 * (heights - 200.0) / 200.0
+        np.testing.assert_allclose(penalised.rewards, expected, rtol=0, atol=1e-12)

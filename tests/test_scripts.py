@@ -91,3 +91,21 @@ def test_benchmarks_run(tmp_path: Path):
     gif = tmp_path / "a.gif"
     run_script(str(ROOT / "benchmarks/bench_animate.py"), "--frames", "20", "--out", str(gif), cwd=tmp_path)
     assert gif.stat().st_size > 1000
+
+
+def test_the_extension_examples_run_as_scripts(tmp_path: Path):
+    # docs/EXTENDING.md's worked examples: importing the file registers the extension, and the
+    # script compares it with the built-in on a tiny run (their models: test_mobility, test_reward).
+    tiny = ["--episodes", "1", "--eval-episodes", "1", "--set", "learning.max_steps=15"]
+    proc = run_script(str(ROOT / "scenarios/examples/gauss_markov.py"), *tiny, cwd=tmp_path)
+    rows = [line.split() for line in proc.stdout.splitlines()[1:]]
+    assert [r[0] for r in rows] == ["random_walk", "gauss_markov"]
+    assert all(0.0 <= float(r[1]) <= 1.0 and 0.0 < float(r[2]) <= 1.0 for r in rows), proc.stdout
+    proc = run_script(str(ROOT / "scenarios/examples/altitude_reward.py"), *tiny, cwd=tmp_path)
+    rows = [line.split() for line in proc.stdout.splitlines()[1:]]
+    assert [r[0] for r in rows] == ["dqlsi", "altitude_penalty"]
+    assert all(0.0 <= float(r[1]) <= 1.0 and 200.0 <= float(r[3]) <= 400.0 for r in rows), proc.stdout
+    bad = subprocess.run([sys.executable, str(ROOT / "scenarios/examples/gauss_markov.py"), "--set",
+                          "devices.gm_alpha=2"], capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    assert bad.returncode == 2 and bad.stderr.strip().startswith("error: --set: devices.gm_alpha: must be")
+    assert len(bad.stderr.strip().splitlines()) == 1
