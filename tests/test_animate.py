@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import scenario
 from PIL import Image
 
 from actors.recorder import Recorder
 from actors.world import World
 from uavbs_des.animate import Picture, animate_scenario, record_episode, render
 from uavbs_des.cli import main
-from uavbs_des.models.config import defaults
 from uavbs_des.models.event_types import uav_slots
 from uavbs_des.run import make_policies, run
 
@@ -27,19 +27,20 @@ EVENTS = [
 ]  # fmt: skip
 
 
+TINY = {
+    "devices.static": 60,
+    "devices.mobile": 20,
+    "learning.max_steps": 20,
+    "learning.episodes": 2,
+    "learning.eval_episodes": 1,
+    "metrics.sample_period_s": 2.0,
+    "broadcast.loss_probability": 0.2,
+    "events": EVENTS,
+}
+
+
 def tiny(**overrides):
-    base = {
-        "devices.static": 60,
-        "devices.mobile": 20,
-        "learning.max_steps": 20,
-        "learning.episodes": 2,
-        "learning.eval_episodes": 1,
-        "metrics.sample_period_s": 2.0,
-        "broadcast.loss_probability": 0.2,
-        "events": EVENTS,
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    return scenario(TINY, **overrides)
 
 
 def test_snapshots_agree_with_the_monitor_and_the_trace():

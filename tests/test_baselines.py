@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import canon
+from conftest import canon, scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -25,26 +25,26 @@ LOWER = np.array([0.0, 0.0, 200.0])
 UPPER = np.array([1000.0, 1000.0, 400.0])
 
 
+SMALL = {
+    "uavs.count": 2,
+    "uavs.battery_j": 8000.0,  # ~47 s of flight
+    "uavs.start_positions_m": [[250.0, 0.0, 200.0], [750.0, 0.0, 200.0]],
+    "devices.static": 80,
+    "devices.placement": "clusters",
+    "devices.clusters": 2,
+    "learning.episodes": 6,
+    "learning.eval_episodes": 1,
+    "learning.max_steps": 200,
+    "metrics.sample_period_s": 5.0,
+    "baselines.es_grid": 2,
+    "baselines.scan_period_s": 10.0,
+    "learning.goal": "none",  # battery-bound episodes; the goals are tested on their own
+}
+
+
 def small(method: str, **overrides):
     """A small, fast scenario: 2 UAVs, 80 devices in 2 hot spots, short batteries."""
-    base = {
-        "method": method,
-        "uavs.count": 2,
-        "uavs.battery_j": 8000.0,  # ~47 s of flight
-        "uavs.start_positions_m": [[250.0, 0.0, 200.0], [750.0, 0.0, 200.0]],
-        "devices.static": 80,
-        "devices.placement": "clusters",
-        "devices.clusters": 2,
-        "learning.episodes": 6,
-        "learning.eval_episodes": 1,
-        "learning.max_steps": 200,
-        "metrics.sample_period_s": 5.0,
-        "baselines.es_grid": 2,
-        "baselines.scan_period_s": 10.0,
-        "learning.goal": "none",  # battery-bound episodes; the goals are tested on their own
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    return scenario({"method": method, **SMALL}, **overrides)
 
 
 # --- pure parts ---------------------------------------------------------------------------

@@ -11,14 +11,15 @@ import math
 
 import numpy as np
 import pytest
+from conftest import Scripted
+from conftest import scenario as build_scenario
 
 from actors.battery import Battery
 from actors.timing import Late
 from actors.world import World
 from uavbs_des.models.channel import associate
-from uavbs_des.models.config import defaults
 from uavbs_des.models.energy import propulsion_power
-from uavbs_des.models.policy import ACTIONS, STATIONARY
+from uavbs_des.models.policy import ACTIONS
 
 RIGHT, LEFT, UP, DOWN = (ACTIONS.index(a) for a in ("right", "left", "up", "down"))
 P_HOVER = float(propulsion_power(0.0))
@@ -26,36 +27,19 @@ P_FLY_40 = float(propulsion_power(40.0))
 CENTRE = [[300.0, 300.0, 250.0], [500.0, 300.0, 250.0], [300.0, 500.0, 250.0], [500.0, 500.0, 250.0]]
 
 
-class Scripted:
-    """Cycles through fixed actions; records every observation."""
-
-    def __init__(self, actions=(STATIONARY,)) -> None:
-        self.actions = list(actions)
-        self.seen = []
-
-    def begin_episode(self, episode: int, learning: bool) -> None:
-        pass
-
-    def act(self, obs) -> int:
-        self.seen.append(obs)
-        return self.actions[obs.step % len(self.actions)]
-
-    def learn(self, obs, action, reward, next_obs) -> None:
-        pass
+SMALL = {
+    "uavs.count": 4,
+    "uavs.start_positions_m": CENTRE,
+    "devices.static": 100,
+    "learning.max_steps": 30,
+    "learning.episodes": 1,
+    "learning.eval_episodes": 1,
+    "metrics.sample_period_s": 1.0,
+}
 
 
 def scenario(**overrides):
-    base = {
-        "uavs.count": 4,
-        "uavs.start_positions_m": CENTRE,
-        "devices.static": 100,
-        "learning.max_steps": 30,
-        "learning.episodes": 1,
-        "learning.eval_episodes": 1,
-        "metrics.sample_period_s": 1.0,
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    return build_scenario(SMALL, **overrides)
 
 
 def make_world(s, policies=None, seed: int = 2, trace: bool = False) -> tuple[World, list[Scripted]]:

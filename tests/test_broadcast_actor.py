@@ -12,32 +12,14 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
+from conftest import Scripted
+from conftest import scenario as build_scenario
 
 from actors.world import World
-from uavbs_des.models.config import defaults
 from uavbs_des.models.policy import ACTIONS, STATIONARY
 
 RIGHT, LEFT, UP, DOWN = (ACTIONS.index(a) for a in ("right", "left", "up", "down"))
 SIGMAS = 4.5
-
-
-class Scripted:
-    """A policy that cycles through fixed actions and records every observation it is given."""
-
-    def __init__(self, actions=(STATIONARY,)) -> None:
-        self.actions = list(actions)
-        self.seen = []  # observations given to act(), in order
-        self.after = []  # next_obs given to learn(), in order
-
-    def begin_episode(self, episode: int, learning: bool) -> None:
-        pass
-
-    def act(self, obs) -> int:
-        self.seen.append(obs)
-        return self.actions[obs.step % len(self.actions)]
-
-    def learn(self, obs, action, reward, next_obs) -> None:
-        self.after.append(next_obs)
 
 
 def grid_positions(n: int, spacing: float = 100.0, h: float = 250.0) -> list[list[float]]:
@@ -47,17 +29,9 @@ def grid_positions(n: int, spacing: float = 100.0, h: float = 250.0) -> list[lis
 
 
 def scenario(n_uavs: int = 4, steps: int = 30, **overrides):
-    base = {
-        "uavs.count": n_uavs,
-        "uavs.start_positions_m": grid_positions(n_uavs),
-        "devices.static": 60,
-        "learning.max_steps": steps,
-        "learning.episodes": 1,
-        "learning.eval_episodes": 1,
-        "metrics.sample_period_s": 10.0,
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    base = {"uavs.count": n_uavs, "uavs.start_positions_m": grid_positions(n_uavs), "devices.static": 60}
+    base |= {"learning.max_steps": steps, "learning.episodes": 1, "learning.eval_episodes": 1}
+    return build_scenario(base | {"metrics.sample_period_s": 10.0}, **overrides)
 
 
 def run_world(s, policies=None, seed: int = 7, trace: bool = True) -> tuple[World, list[Scripted]]:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_example, scenario
 from pettingzoo.test import (
     api_test,
     max_cycles_test,
@@ -34,7 +35,7 @@ from uavbs_des.env import (
     state_fields,
 )
 from uavbs_des.models.channel import associate, coverage_grid
-from uavbs_des.models.config import ScenarioError, defaults, load_scenario
+from uavbs_des.models.config import ScenarioError, load_scenario
 from uavbs_des.models.event_types import uav_slots
 from uavbs_des.models.metrics import connected_fraction
 from uavbs_des.models.policy import ACTIONS, STATIONARY
@@ -48,18 +49,19 @@ SHIPPED = sorted((ROOT / "scenarios" / "paper").glob("*.toml")) + sorted(
 JOIN = {"type": "uav_join", "at_s": 5.5, "position_m": [500.0, 500.0, 300.0]}
 
 
+SMALL = {
+    "devices.static": 60,
+    "devices.mobile": 40,
+    "learning.max_steps": 40,
+    "learning.episodes": 2,
+    "learning.eval_episodes": 1,
+    "metrics.sample_period_s": 1.0,
+    "learning.goal": "none",
+}
+
+
 def small(**overrides):
-    base = {
-        "devices.static": 60,
-        "devices.mobile": 40,
-        "learning.max_steps": 40,
-        "learning.episodes": 2,
-        "learning.eval_episodes": 1,
-        "metrics.sample_period_s": 1.0,
-        "learning.goal": "none",
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    return scenario(SMALL, **overrides)
 
 
 #: Batteries end the episode (~45 steps), over a lossy, delayed, jittered channel, RWP devices.
@@ -466,16 +468,8 @@ def test_footprints_are_the_association_of_the_ground():
 # --- the worked example ------------------------------------------------------------------------
 
 
-def load_example(name: str = "shared_q_vs_dqlsi"):
-    path = ROOT / "scenarios" / "examples" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_worked_example_shortened(tmp_path, capsys):
-    ex = load_example()
+    ex = load_example("shared_q_vs_dqlsi")
     args = ["--seeds", "0", "--episodes", "2", "--eval-episodes", "1", "--set", "learning.max_steps=25"]
     args += ["--set", 'learning.goal="none"']
     assert ex.main([*args, "--out", str(tmp_path)]) == 0
@@ -494,7 +488,7 @@ def test_worked_example_shortened(tmp_path, capsys):
 
 
 def test_worked_example_bad_input(capsys):
-    ex = load_example()
+    ex = load_example("shared_q_vs_dqlsi")
     assert ex.main(["--set", "uavs.count=zero", "--seeds", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "uavs.count" in err[0]
@@ -505,7 +499,7 @@ def test_worked_example_bad_input(capsys):
 
 
 def test_shared_q_state_ignores_neighbour_order():
-    ex = load_example()
+    ex = load_example("shared_q_vs_dqlsi")
     learner = ex.SharedQ(small(), np.random.default_rng(0))
     v = np.array([150.0, 250.0, 260.0, 100.0, MISSING, 450.0, 3, 1, 2, 3, 0.5, 0.5, 0.5, 10.0], dtype=np.float32)
     w = v.copy()

@@ -10,47 +10,35 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import Scripted
+from conftest import scenario as build_scenario
 
 from actors.events import EVENT_COLUMNS, UAVSlot
 from actors.world import World
 from uavbs_des.cli import main
 from uavbs_des.models import event_types as E
-from uavbs_des.models.config import ScenarioError, defaults, from_mapping
-from uavbs_des.models.policy import STATIONARY
+from uavbs_des.models.config import ScenarioError, from_mapping
 from uavbs_des.run import make_policies, run
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-class Still:
-    """A policy that always hovers (so UAV positions are known)."""
-
-    def begin_episode(self, episode: int, learning: bool) -> None:
-        pass
-
-    def act(self, obs) -> int:
-        return STATIONARY
-
-    def learn(self, obs, action, reward, next_obs) -> None:
-        pass
+SMALL = {
+    "devices.static": 60,
+    "learning.max_steps": 40,
+    "learning.episodes": 1,
+    "learning.eval_episodes": 1,
+    "metrics.sample_period_s": 5.0,
+    "output.trace_messages": True,
+}
 
 
 def scenario(events, **overrides):
-    base = {
-        "devices.static": 60,
-        "learning.max_steps": 40,
-        "learning.episodes": 1,
-        "learning.eval_episodes": 1,
-        "metrics.sample_period_s": 5.0,
-        "output.trace_messages": True,
-        "events": events,
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    return build_scenario({**SMALL, "events": events}, **overrides)
 
 
 def world_of(s, seed=1, episode=0) -> World:
-    return World(s, seed, episode, [Still() for _ in range(E.uav_slots(s))], s["output.trace_messages"])
+    return World(s, seed, episode, [Scripted() for _ in range(E.uav_slots(s))], s["output.trace_messages"])
 
 
 # --- validation -------------------------------------------------------------------------

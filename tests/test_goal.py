@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import scenario
 
 from actors.world import World
 from uavbs_des.models.config import defaults
@@ -125,15 +126,15 @@ class GoalAt:
 
 
 def world_of(ks, **overrides):
-    s = defaults().with_overrides(
+    s = scenario(
         {
             "uavs.count": len(ks),
             "uavs.battery_j": 5000.0,
             "devices.static": 60,
             "learning.max_steps": 200,
             "metrics.sample_period_s": 1.0,
-        }
-        | overrides
+        },
+        **overrides,
     )
     pols = [GoalAt(k) for k in ks]
     world = World(s, 1, 0, pols)

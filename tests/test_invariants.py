@@ -11,12 +11,12 @@ import math
 from collections import defaultdict
 
 import numpy as np
+from conftest import RandomActions
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from actors.world import World
 from uavbs_des.models.config import defaults
-from uavbs_des.models.policy import ACTIONS
 
 SETTINGS = settings(
     max_examples=40,
@@ -24,25 +24,6 @@ SETTINGS = settings(
     database=None,
     suppress_health_check=[HealthCheck.too_slow],
 )
-
-
-class RandomRecorder:
-    """Acts uniformly at random from its own seeded stream and records what it observes."""
-
-    def __init__(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
-        self.seen = []
-        self.after = []
-
-    def begin_episode(self, episode: int, learning: bool) -> None:
-        pass
-
-    def act(self, obs) -> int:
-        self.seen.append(obs)
-        return int(self.rng.integers(len(ACTIONS)))
-
-    def learn(self, obs, action, reward, next_obs) -> None:
-        self.after.append(next_obs)
 
 
 @st.composite
@@ -80,7 +61,7 @@ def episodes(draw):
 
 def run_episode(s, seed: int, observe_every_s: float = 0.5):
     """Run one traced episode; also sample every UAV's score at regular instants."""
-    pols = [RandomRecorder(seed * 16 + j) for j in range(s["uavs.count"])]
+    pols = [RandomActions(seed * 16 + j) for j in range(s["uavs.count"])]
     world = World(s, seed, 0, pols, trace_messages=True)
     sampled = []
 

@@ -3,35 +3,23 @@
 from __future__ import annotations
 
 import pytest
+from conftest import Scripted, scenario
 
 from actors.world import World
 from uavbs_des.models.config import ScenarioError, defaults
-from uavbs_des.models.policy import STATIONARY
 
-
-class Hover:
-    def begin_episode(self, episode: int, learning: bool) -> None:
-        pass
-
-    def act(self, obs) -> int:
-        return STATIONARY
-
-    def learn(self, obs, action, reward, next_obs) -> None:
-        pass
+SMALL = {
+    "uavs.count": 3,
+    "uavs.start_positions_m": [[300.0, 300.0, 250.0], [400.0, 300.0, 250.0], [300.0, 400.0, 250.0]],
+    "devices.static": 30,
+    "learning.max_steps": 12,
+    "metrics.sample_period_s": 10.0,
+}
 
 
 def episode(**overrides) -> World:
-    s = defaults().with_overrides(
-        {
-            "uavs.count": 3,
-            "uavs.start_positions_m": [[300.0, 300.0, 250.0], [400.0, 300.0, 250.0], [300.0, 400.0, 250.0]],
-            "devices.static": 30,
-            "learning.max_steps": 12,
-            "metrics.sample_period_s": 10.0,
-            **overrides,
-        }
-    )
-    world = World(s, 3, 0, [Hover() for _ in range(3)], trace_messages=True)
+    s = scenario(SMALL, **overrides)
+    world = World(s, 3, 0, [Scripted() for _ in range(3)], trace_messages=True)
     world.run()
     return world
 

@@ -6,14 +6,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from conftest import scenario
 
-from uavbs_des.models.config import defaults
 from uavbs_des.reproduce import _eval_samples
 from uavbs_des.run import run
 
 
 def lossy(**overrides):
-    return defaults().with_overrides(
+    return scenario(
         {
             "devices.static": 60,
             "devices.mobile": 20,
@@ -24,8 +24,8 @@ def lossy(**overrides):
             "broadcast.loss_probability": 0.4,
             "output.trace_messages": True,
             "metrics.sample_period_s": 2.0,
-        }
-        | overrides
+        },
+        **overrides,
     )
 
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import scenario
 
 from uavbs_des.cli import main
-from uavbs_des.models.config import defaults
 from uavbs_des.policy_io import (
     FORMAT_VERSION,
     PolicyFile,
@@ -20,17 +20,17 @@ from uavbs_des.policy_io import (
 )
 from uavbs_des.run import make_policies, run
 
+SMALL = {
+    "devices.static": 80,
+    "learning.max_steps": 30,
+    "learning.episodes": 3,
+    "learning.eval_episodes": 2,
+    "metrics.sample_period_s": 5.0,
+}
+
 
 def small(**overrides):
-    base = {
-        "devices.static": 80,
-        "learning.max_steps": 30,
-        "learning.episodes": 3,
-        "learning.eval_episodes": 2,
-        "metrics.sample_period_s": 5.0,
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    return scenario(SMALL, **overrides)
 
 
 @pytest.fixture(scope="module")

@@ -4,48 +4,35 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import canon
+from conftest import Scripted, canon, scenario
 
 from actors.world import World
 from uavbs_des.models.channel import associate, connection_scores
 from uavbs_des.models.config import defaults
-from uavbs_des.models.policy import ACTIONS, STATIONARY
+from uavbs_des.models.policy import ACTIONS
 from uavbs_des.run import AGENT_COLUMNS, EPISODE_COLUMNS, make_policies, run
 
 RIGHT, LEFT, FORWARD = (ACTIONS.index(a) for a in ("right", "left", "forward"))
 
 
-class Scripted:
-    def __init__(self, actions=(STATIONARY,)) -> None:
-        self.actions = list(actions)
-
-    def begin_episode(self, episode: int, learning: bool) -> None:
-        pass
-
-    def act(self, obs) -> int:
-        return self.actions[obs.step % len(self.actions)]
-
-    def learn(self, obs, action, reward, next_obs) -> None:
-        pass
+SMALL = {
+    "devices.static": 50,
+    "devices.mobile": 30,
+    "learning.max_steps": 30,
+    "learning.episodes": 2,
+    "learning.eval_episodes": 1,
+    "metrics.sample_period_s": 5.0,
+    "broadcast.loss_probability": 0.2,
+    "broadcast.delay_s": 0.3,
+    "broadcast.delay_jitter_s": 0.5,
+    "uavs.start_jitter_s": 0.5,
+    "output.trace_messages": True,
+    "learning.goal": "none",  # battery- and max_steps-bound episodes; goals: tests/test_goal.py
+}
 
 
 def small(**overrides):
-    base = {
-        "devices.static": 50,
-        "devices.mobile": 30,
-        "learning.max_steps": 30,
-        "learning.episodes": 2,
-        "learning.eval_episodes": 1,
-        "metrics.sample_period_s": 5.0,
-        "broadcast.loss_probability": 0.2,
-        "broadcast.delay_s": 0.3,
-        "broadcast.delay_jitter_s": 0.5,
-        "uavs.start_jitter_s": 0.5,
-        "output.trace_messages": True,
-        "learning.goal": "none",  # battery- and max_steps-bound episodes; goals: tests/test_goal.py
-    }
-    base.update(overrides)
-    return defaults().with_overrides(base)
+    return scenario(SMALL, **overrides)
 
 
 # --- reproducibility ----------------------------------------------------------------------
