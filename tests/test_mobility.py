@@ -1,10 +1,11 @@
 """Device kinematics (Camp, Boleng & Davies 2002) and the known statistics of RW and RWP.
 
-The drivers below chain legs exactly as ``actors/devices.py`` does for random waypoint
-(``_random_waypoint``), and as it did for random walk before its reflections went into closed
-form (one leg per reflection), in plain Python with a clock instead of SimPy, and record every
-leg as (start position, velocity, start time, duration). The closed form is checked against
-the chained legs.
+The drivers below chain legs exactly as ``actors/devices.py`` drives random waypoint
+(``RandomWaypoint.device_legs``), and as it did for random walk before its reflections went
+into closed form (one leg per reflection), in plain Python with a clock instead of SimPy, and
+record every leg as (start position, velocity, start time, duration). The closed form is
+checked against the chained legs. Then the registry of mobility models and its worked
+example, scenarios/examples/gauss_markov.py.
 """
 
 import math
@@ -76,7 +77,8 @@ class Legs:
 
 
 def drive_random_waypoint(rng, legs: Legs, w, h, vmin, vmax, pause_max, n_legs):
-    """``actors.devices._random_waypoint``: pause, then travel to a uniform destination."""
+    """``RandomWaypoint.device_legs`` as the device field drives it: pause, then travel to a
+    uniform destination."""
     for _ in range(n_legs):
         pause = mob.random_waypoint_pause(rng, pause_max)
         if pause > 0.0:
@@ -441,6 +443,20 @@ def test_registration_rules():
     with pytest.raises(ValueError, match="devices.speed_min_mps is declared differently"):
         mob.register_mobility("clashing")(ClashingSpeed)
     assert "clashing" not in mob.REGISTRY
+
+    class Needy(Still):
+        params = {"target_m": mob.Param(number(0)), "static": mob.Param(number(0), 1.0)}
+
+    mob.register_mobility("needy")(Needy)
+    try:
+        with pytest.raises(ScenarioError, match="devices.mobility: model 'needy' declares devices.static, another key"):
+            from_mapping({"devices": {"mobility": "needy"}})
+        Needy.params = {"target_m": mob.Param(number(0))}  # required: no default
+        with pytest.raises(ScenarioError, match="devices.target_m: missing: the mobility model needs it"):
+            from_mapping({"devices": {"mobility": "needy"}})
+        assert from_mapping({"devices": {"mobility": "needy", "target_m": 3}})["devices.target_m"] == 3.0
+    finally:
+        mob.unregister_mobility("needy")
     with pytest.raises(ScenarioError, match="devices.mobility: must be one of 'random_walk', 'random_waypoint'"):
         from_mapping({"devices": {"mobility": "random_jump"}})
 

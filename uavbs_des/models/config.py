@@ -233,6 +233,9 @@ SCHEMA: dict[str, Key] = {
 }
 
 
+_BUILT_IN_MODEL_KEYS = frozenset(mobility.scenario_keys(MOBILITY_MODELS))
+
+
 def schema_markdown() -> str:
     """The table of every scenario key (README.md holds a copy; a test keeps them equal)."""
     lines = ["| key | default | unit | meaning |", "|---|---|---|---|"]
@@ -309,6 +312,10 @@ def _model_keys(s: Scenario) -> Scenario:
     v = s.values
     used = [v["devices.mobility"]]
     used += [t["mobility"] for t in v.get("events", []) if t["type"] == "device_surge" and t["mobility"] != "static"]
+    for name in used:  # a model's parameter must not be one of the other keys, e.g. devices.static
+        clash = sorted(mobility.scenario_keys([name]).keys() & (SCHEMA.keys() - _BUILT_IN_MODEL_KEYS))
+        if clash:
+            raise ScenarioError(s.source, "devices.mobility", f"model {name!r} declares {clash[0]}, another key")
     missing = {k: p for k, p in mobility.scenario_keys(used).items() if k not in v}
     for key, p in missing.items():
         if p.default is REQUIRED:
