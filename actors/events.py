@@ -185,8 +185,9 @@ class EventWorld:
 
         Args:
             xy: Their positions (m), inside the area.
-            mobility: None for static devices, or ``random_walk`` / ``random_waypoint`` with
-                the scenario's ``devices.*`` speeds and legs; each gets its own stream.
+            mobility: None for static devices, or a registered mobility model
+                (``random_walk``, ``random_waypoint``, ...) with the scenario's ``devices.*``
+                parameters; each device gets its own stream.
 
         Returns:
             The indices of the new devices.
@@ -194,9 +195,8 @@ class EventWorld:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         if mobility is None:
             return self.world.devices.add(xy)
-        params = self.world.params.devices.mobility_params(mobility)
         rngs = [self.stream("device", i) for i in range(len(xy))]
-        return self.world.devices.add(xy, params, rngs)
+        return self.world.devices.add(xy, self.world.params.mobility_model(mobility), rngs)
 
     def join_uav(self, j: int, position_m, battery_j: float) -> bool:
         """Make slot ``j`` join now at ``position_m`` (x, y, h in m) with ``battery_j`` (J).

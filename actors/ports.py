@@ -20,6 +20,7 @@ import simpy
 from actors.devices import DeviceField
 from uavbs_des.models.channel import RadioParams
 from uavbs_des.models.params import BroadcastParams, Params
+from uavbs_des.models.reward import Reward
 
 
 class Endpoint(Protocol):
@@ -88,6 +89,7 @@ class UAVWorld(Fleet, Protocol):
     max_steps: int
     max_age_s: float
     average_energy_term: bool
+    reward: Reward
     horizontal_step_m: float
     vertical_step_m: float
     speed_mps: float

@@ -25,6 +25,7 @@ from uavbs_des.models.energy import propulsion_power
 from uavbs_des.models.event_types import make_events
 from uavbs_des.models.params import Params, initial_devices, start_positions
 from uavbs_des.models.policy import Policy
+from uavbs_des.models.reward import Reward
 from uavbs_des.models.streams import stream, streams
 
 
@@ -86,6 +87,8 @@ class World:
         self.max_steps = p.learning.max_steps
         self.max_age_s = p.broadcast.max_age_s
         self.average_energy_term = p.learning.energy_term == "average"
+        #: The reward of a transition (the scenario's strategy, learning.reward).
+        self.reward: Reward = p.reward
         self.radio = p.radio
         self.power_move_w = float(propulsion_power(self.speed_mps, p.energy))
         self.power_hover_w = float(propulsion_power(0.0, p.energy))
@@ -120,7 +123,7 @@ class World:
         self.devices.add(static_xy)
         if len(mobile_xy):
             rngs = streams(seed, ("device",), range(len(mobile_xy)), ("mobility", episode))
-            self.devices.add(mobile_xy, p.devices.mobility_params(), rngs)
+            self.devices.add(mobile_xy, p.mobility_model(), rngs)
 
         self.channel = BroadcastChannel(self, p.broadcast, stream(seed, "channel", episode), trace_messages)
         jitter = p.uavs.start_jitter_s

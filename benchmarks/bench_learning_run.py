@@ -37,7 +37,9 @@ def main() -> None:
     s = load_scenario(str(PAPER), overrides)
     policies = make_policies(s, s["seed"])
     goal = s["learning.goal"]
-    print(f"{args.uavs} UAVs x {args.devices} devices, {args.episodes} learning episodes, {args.state} state, goal {goal}")
+    print(
+        f"{args.uavs} UAVs x {args.devices} devices, {args.episodes} learning episodes, {args.state} state, goal {goal}"
+    )
     print("| episode | decisions | CPU s | wall s | decisions/CPU-s | Q states | peak RSS MiB |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for ep in range(args.episodes):

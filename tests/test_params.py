@@ -45,7 +45,7 @@ def test_every_key_is_a_field_with_its_value(path):
 def test_every_field_is_a_key():
     """No field that no scenario key fills (a new key needs a field, a field needs a key)."""
     sectioned = {f"{name}.{f.name}" for name, kind in P.SECTIONS.items() for f in dataclasses.fields(kind)}
-    derived = {"n_slots", "source"}  # computed, not read from a key
+    derived = {"n_slots", "source", "reward", "mobility_models"}  # computed or built, not read from a key
     top = {f.name for f in dataclasses.fields(P.Params)} - set(P.SECTIONS) - derived
     assert sectioned | top == set(SCHEMA)
     assert top == set(TOP)
@@ -88,12 +88,22 @@ def test_start_positions_given_then_spread_on_the_south_border():
     np.testing.assert_array_equal(got, [[100.0, 50.0, 250.0], [450.0, 0.0, 200.0], [750.0, 0.0, 200.0]])
 
 
-def test_mobility_params_of_the_devices_section():
-    d = defaults().with_overrides({"devices.speed_max_mps": 7.0, "devices.mobility": "random_waypoint"}).params.devices
-    m = d.mobility_params()
-    got = (m.model, m.speed_min_mps, m.speed_max_mps, m.leg_s, m.pause_max_s)
-    assert got == ("random_waypoint", 1.0, 7.0, 30.0, 10.0)
-    assert d.mobility_params("random_walk").model == "random_walk"
+def test_mobility_models_are_built_once_with_their_keys():
+    s = defaults().with_overrides(
+        {
+            "devices.speed_max_mps": 7.0,
+            "devices.mobility": "random_waypoint",
+            "events": [{"type": "device_surge", "at_s": 5.0, "count": 3, "center_m": [10.0, 10.0],
+                        "radius_m": 5.0, "mobility": "random_walk"}],
+        }
+    )  # fmt: skip
+    p = s.params
+    assert set(p.mobility_models) == {"random_waypoint", "random_walk"}
+    m = p.mobility_model()
+    assert (m.name, m.speed_min_mps, m.speed_max_mps, m.pause_max_s) == ("random_waypoint", 1.0, 7.0, 10.0)
+    assert (m.width_m, m.height_m) == (p.area.width_m, p.area.height_m)
+    assert p.mobility_model("random_walk").leg_s == 30.0
+    assert p.reward.name == "dqlsi" == p.learning.reward
 
 
 def test_factories_read_the_typed_fields():

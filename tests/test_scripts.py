@@ -7,9 +7,17 @@ import importlib.util
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
+from conftest import load_example
+
+from uavbs_des.models.config import from_mapping
+from uavbs_des.models.mobility import unregister_mobility
+
 ROOT = Path(__file__).resolve().parents[1]
+#: docs/EXTENDING.md's worked examples, in the order of its sections.
+EXAMPLES = ("gauss_markov", "altitude_reward")
 
 
 def run_script(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -91,3 +99,39 @@ def test_benchmarks_run(tmp_path: Path):
     gif = tmp_path / "a.gif"
     run_script(str(ROOT / "benchmarks/bench_animate.py"), "--frames", "20", "--out", str(gif), cwd=tmp_path)
     assert gif.stat().st_size > 1000
+
+
+def test_the_extension_examples_run_as_scripts(tmp_path: Path):
+    # docs/EXTENDING.md's worked examples: importing the file registers the extension, and the
+    # script compares it with the built-in on a tiny run (their models: test_mobility, test_reward).
+    tiny = ["--episodes", "1", "--eval-episodes", "1", "--set", "learning.max_steps=15"]
+    proc = run_script(str(ROOT / "scenarios/examples/gauss_markov.py"), *tiny, cwd=tmp_path)
+    rows = [line.split() for line in proc.stdout.splitlines()[1:]]
+    assert [r[0] for r in rows] == ["random_walk", "gauss_markov"]
+    assert all(0.0 <= float(r[1]) <= 1.0 and 0.0 < float(r[2]) <= 1.0 for r in rows), proc.stdout
+    proc = run_script(str(ROOT / "scenarios/examples/altitude_reward.py"), *tiny, cwd=tmp_path)
+    rows = [line.split() for line in proc.stdout.splitlines()[1:]]
+    assert [r[0] for r in rows] == ["dqlsi", "altitude_penalty"]
+    assert all(0.0 <= float(r[1]) <= 1.0 and 200.0 <= float(r[3]) <= 400.0 for r in rows), proc.stdout
+    bad = subprocess.run([sys.executable, str(ROOT / "scenarios/examples/gauss_markov.py"), "--set",
+                          "devices.gm_alpha=2"], capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    assert bad.returncode == 2 and bad.stderr.strip().startswith("error: --set: devices.gm_alpha: must be")
+    assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_extending_md_shows_the_worked_examples_as_they_are():
+    # Each class in docs/EXTENDING.md is the example file's, verbatim; its TOML blocks parse,
+    # and the scenario block is a valid scenario once the example model is registered.
+    text = (ROOT / "docs" / "EXTENDING.md").read_text()
+    blocks = re.findall(r"```(python|toml)\n(.*?)```", text, flags=re.S)
+    classes = [code for lang, code in blocks if lang == "python" and code.startswith("@register_")]
+    examples = {name: (ROOT / "scenarios/examples" / f"{name}.py").read_text() for name in EXAMPLES}
+    assert len(classes) == 2 and all(code in examples[name] for code, name in zip(classes, EXAMPLES, strict=True))
+    tables = [tomllib.loads(code) for lang, code in blocks if lang == "toml"]
+    assert [t["project"]["entry-points"] for t in tables if "project" in t][0]
+    load_example("gauss_markov")
+    try:
+        (scenario,) = [t for t in tables if "devices" in t]
+        assert from_mapping(scenario)["devices.gm_alpha"] == 0.9
+    finally:
+        unregister_mobility("gauss_markov")

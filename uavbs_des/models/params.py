@@ -28,8 +28,10 @@ from uavbs_des.models.channel import RadioParams
 from uavbs_des.models.energy import RotorcraftParams
 from uavbs_des.models.event_types import uav_slots
 from uavbs_des.models.goal import GoalRule, make_goal
+from uavbs_des.models.mobility import MobilityModel, make_mobility, mobility_names
 from uavbs_des.models.placement import place_devices
 from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.models.reward import Reward, make_reward
 from uavbs_des.models.streams import stream
 
 # --- the sections --------------------------------------------------------------------------
@@ -100,24 +102,6 @@ class ChannelParams:
 
 
 @dataclass(frozen=True)
-class MobilityParams:
-    """Parameters of the device mobility models (see :mod:`uavbs_des.models.mobility`).
-
-    Attributes:
-        model: ``random_walk`` or ``random_waypoint``.
-        speed_min_mps, speed_max_mps: Speed range (m/s).
-        leg_s: Duration of a random-walk leg (s).
-        pause_max_s: Longest random-waypoint pause (s).
-    """
-
-    model: str
-    speed_min_mps: float
-    speed_max_mps: float
-    leg_s: float
-    pause_max_s: float
-
-
-@dataclass(frozen=True)
 class DeviceParams:
     """``devices.*``: the ground devices, their initial layout and their mobility.
 
@@ -128,8 +112,9 @@ class DeviceParams:
         clusters: Number of hot spots (``clusters``).
         cluster_sigma_m: Spread of a hot spot (m).
         fresh_layout_each_episode: A new initial layout in every episode (else one per run).
-        mobility: Model of the mobile devices.
-        speed_min_mps, speed_max_mps: Speed range of the mobile devices (m/s).
+        mobility: Model of the mobile devices (a registered name; the built model, with its
+            parameters, is :meth:`Params.mobility_model`).
+        speed_min_mps, speed_max_mps: Speed range of the built-in models (m/s).
         leg_s: Duration of a random-walk leg (s).
         pause_max_s: Longest random-waypoint pause (s).
     """
@@ -146,17 +131,6 @@ class DeviceParams:
     speed_max_mps: float
     leg_s: float
     pause_max_s: float
-
-    def mobility_params(self, model: str | None = None) -> MobilityParams:
-        """The mobility of the scenario's mobile devices, or of model ``model`` with the same
-        speeds, leg and pause (devices added by a ``device_surge`` event)."""
-        return MobilityParams(
-            model=self.mobility if model is None else model,
-            speed_min_mps=self.speed_min_mps,
-            speed_max_mps=self.speed_max_mps,
-            leg_s=self.leg_s,
-            pause_max_s=self.pause_max_s,
-        )
 
 
 @dataclass(frozen=True)
@@ -202,6 +176,8 @@ class LearningParams:
         goal: When an agent has reached its goal (``none``, ``cap``, ``plateau``, ``cap_or_plateau``).
         goal_patience_steps: Plateau goal: decisions without a new maximum before holding.
         energy_term: e_t of Eq. 8: ``average`` (energy so far / decisions) or ``step``.
+        reward: The registered reward strategy (``dqlsi``: Eq. 8); the built one is
+            :attr:`Params.reward`.
         learning_rate: alpha of Eq. 7.
         discount: gamma of Eq. 7.
         epsilon_schedule: Exploration schedule.
@@ -219,6 +195,7 @@ class LearningParams:
     goal: str
     goal_patience_steps: int
     energy_term: str
+    reward: str
     learning_rate: float
     discount: float
     epsilon_schedule: str
@@ -315,6 +292,10 @@ class Params:
         events: The normalised ``[[events]]`` tables (read-only by convention; the world
             builds fresh event objects from them in every episode).
         n_slots: UAV slots: ``uavs.count`` plus one per ``uav_join`` event.
+        reward: The reward strategy of ``learning.reward``, built with the scenario's values.
+        mobility_models: Every mobility model the scenario uses (``devices.mobility`` and the
+            ``device_surge`` events'), by name, built with their ``devices.*`` parameters
+            (a registered model's own keys live only there).
         source: Where the scenario came from, for error messages.
     """
 
@@ -333,6 +314,8 @@ class Params:
     method: str
     events: tuple[dict[str, Any], ...]
     n_slots: int
+    reward: Reward
+    mobility_models: Mapping[str, MobilityModel]
     source: str = "<scenario>"
 
     @classmethod
@@ -349,8 +332,14 @@ class Params:
             method=values["method"],
             events=tuple(values["events"]),
             n_slots=uav_slots(values),
+            reward=make_reward(values),
+            mobility_models={name: make_mobility(values, name) for name in mobility_names(values)},
             source=source,
         )
+
+    def mobility_model(self, name: str | None = None) -> MobilityModel:
+        """The built mobility model ``name`` (default: ``devices.mobility``), one the scenario uses."""
+        return self.mobility_models[self.devices.mobility if name is None else name]
 
     @property
     def radio(self) -> RadioParams:
