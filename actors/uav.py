@@ -8,8 +8,8 @@ One decision of period delta_t, at instants t, t + delta_t, ...:
    drawing P(V) from the battery -- if the battery runs out the UAV dies at that exact instant;
 3. at t + delta_t (normal phase): measure the own score and broadcast it;
 4. at t + delta_t (late phase, see :mod:`actors.timing`): read the neighbour scores received,
-   compute the reward of Eq. 8, ask the policy whether the agent has reached its goal, and hand
-   the transition (terminal if so) to the policy.
+   compute the reward (the scenario's strategy, Eq. 8 by default), ask the policy whether the
+   agent has reached its goal, and hand the transition (terminal if so) to the policy.
 
 Once at its goal the agent holds: it hovers where it is (drawing hover power), keeps serving
 and broadcasting its score every period, and neither decides nor learns, until the episode ends
@@ -23,19 +23,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
 
 import numpy as np
 import simpy
 
 from actors.battery import Battery
 from actors.broadcast import Inbox
+from actors.ports import UAVWorld
 from actors.timing import Late
 from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
-from uavbs_des.models.reward import comparable_local_totals, dqlsi_reward, flying_scores
-
-if TYPE_CHECKING:
-    from actors.world import World
+from uavbs_des.models.reward import flying_scores
 
 _KILL = "kill"
 _BATTERY_CHANGED = "battery_changed"
@@ -111,14 +108,15 @@ class UAV:
     """One UAV-BS agent of an episode.
 
     Args:
-        world: The episode it belongs to.
+        world: The episode it belongs to (:class:`actors.world.World`, seen as
+            :class:`actors.ports.UAVWorld`).
         index: Its index (0-based).
         policy: Its decision maker (kept across episodes by the caller).
         battery: Its battery.
         start_delay_s: Delay (s) before its first decision.
     """
 
-    def __init__(self, world: World, index: int, policy: Policy, battery: Battery, start_delay_s: float) -> None:
+    def __init__(self, world: UAVWorld, index: int, policy: Policy, battery: Battery, start_delay_s: float) -> None:
         self.world = world
         self.env: simpy.Environment = world.env
         self.index = index
@@ -126,6 +124,7 @@ class UAV:
         self.battery = battery
         self.start_delay_s = start_delay_s
         self.inbox = Inbox(world.n_uavs)
+        world.channel.attach(index, self.inbox)  # the channel delivers into it while it flies
         self.record = AgentRecord()
         self.active = True
         self.at_goal = False
@@ -194,8 +193,7 @@ class UAV:
             next_obs = self.observe(step + 1, score)
             # e_t of Eq. 8: the paper's "average energy" (energy so far per decision), or the step's.
             e = rec.energy_j / rec.steps if average else energy
-            total, prev_total = comparable_local_totals(obs, next_obs)
-            reward = dqlsi_reward(score, obs.score, total, prev_total, e, e if prev_e is None else prev_e)
+            reward = w.reward(obs, next_obs, e, e if prev_e is None else prev_e)
             if self._goal_reached is not None and self._goal_reached(next_obs):
                 next_obs = replace(next_obs, at_goal=True)
             self.policy.learn(obs, action, reward, next_obs)
@@ -304,6 +302,7 @@ class UAV:
         if math.isnan(self.record.energy_to_goal_j):
             self.record.energy_to_goal_j = self.record.energy_j
         self.active = False
+        self.world.channel.detach(self.index)
         self._flying = False
         self.record.death_s = death_s
         self.record.death_cause = cause

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import scenario
 
 from actors.world import World
 from uavbs_des.models.config import defaults
@@ -125,18 +126,18 @@ class GoalAt:
 
 
 def world_of(ks, **overrides):
-    s = defaults().with_overrides(
+    s = scenario(
         {
             "uavs.count": len(ks),
             "uavs.battery_j": 5000.0,
             "devices.static": 60,
             "learning.max_steps": 200,
             "metrics.sample_period_s": 1.0,
-        }
-        | overrides
+        },
+        **overrides,
     )
     pols = [GoalAt(k) for k in ks]
-    world = World(s, 1, 0, pols)
+    world = World(s.params, 1, 0, pols)
     world.run()
     return world, pols
 
@@ -236,11 +237,11 @@ def test_average_energy_term_is_energy_so_far_per_decision():
         {"uavs.count": 1, "devices.static": 1, "learning.max_steps": 3, "channel.sinr_threshold_db": 200.0}
     )
     p = Then()
-    World(s, 0, 0, [p]).run()
+    World(s.params, 0, 0, [p]).run()
     e3 = (2 * P_HOVER + P_MOVE) / 3
     # With no devices: C^o never rises (coop -1) and C stays 0 (own 0); the energy term is Eq. 8's.
     assert p.rewards == pytest.approx([-1.0, -1.0, -1.0 + (P_HOVER - e3) / (P_HOVER + e3)])
     s_step = s.with_overrides({"learning.energy_term": "step"})
     q = Then()
-    World(s_step, 0, 0, [q]).run()
+    World(s_step.params, 0, 0, [q]).run()
     assert q.rewards[2] == pytest.approx(-1.0 + (P_HOVER - P_MOVE) / (P_HOVER + P_MOVE))

@@ -6,14 +6,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from conftest import scenario
 
-from uavbs_des.models.config import defaults
 from uavbs_des.reproduce_tasks import eval_samples
 from uavbs_des.run import run
 
 
 def lossy(**overrides):
-    return defaults().with_overrides(
+    return scenario(
         {
             "devices.static": 60,
             "devices.mobile": 20,
@@ -24,8 +24,8 @@ def lossy(**overrides):
             "broadcast.loss_probability": 0.4,
             "output.trace_messages": True,
             "metrics.sample_period_s": 2.0,
-        }
-        | overrides
+        },
+        **overrides,
     )
 
 
@@ -45,7 +45,7 @@ def test_per_agent_connected_is_the_mean_over_decisions_not_the_final_score():
     pols = make_policies(s, 3)
     for p in pols:
         p.begin_episode(0, True)
-    w = World(s, 3, 0, pols)
+    w = World(s.params, 3, 0, pols)
     w.run()
     for u in w.uavs:
         row = next(r for r in res.agent_rows if r["episode"] == 0 and r["agent"] == u.index)

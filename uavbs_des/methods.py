@@ -208,10 +208,10 @@ class DQLSI(Method):
     reference = "Omoniwa et al., arXiv 2106.00845, Sec. IV"
 
     def make_policies(self, scenario: Scenario, seed: int, n_slots: int) -> list[Policy]:
-        from actors.world import q_learner, state_space
+        from uavbs_des.models.params import q_learner, state_space
 
-        space = state_space(scenario)
-        return [q_learner(scenario, seed, j, space) for j in range(n_slots)]
+        space = state_space(scenario.params)
+        return [q_learner(scenario.params, seed, j, space) for j in range(n_slots)]
 
 
 class Baseline(Method):
@@ -224,7 +224,7 @@ class Baseline(Method):
     def make_policies(self, scenario: Scenario, seed: int, n_slots: int) -> list[Policy]:
         from actors.controller import team_policies
 
-        return team_policies(scenario, seed, n_slots, self.controller())
+        return team_policies(scenario.params, seed, n_slots, self.controller())
 
 
 def _need(method: str, scenario: Scenario, need: Callable[[], None]) -> None:
@@ -321,11 +321,11 @@ class ES(Baseline):
     extra_keys = ("es_measured", "es_combinations", "es_best_value", "es_search_episodes", "es_end")
 
     def check(self, scenario: Scenario, n_slots: int) -> None:
-        s = scenario
-        if n_slots != s["uavs.count"]:
-            raise ScenarioError(s.source, "method", "es sweeps a fixed fleet: uav_join events are not supported")
-        if s["uavs.count"] > s["baselines.es_grid"] ** 2:
-            raise ScenarioError(s.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
+        p = scenario.params
+        if n_slots != p.uavs.count:
+            raise ScenarioError(p.source, "method", "es sweeps a fixed fleet: uav_join events are not supported")
+        if p.uavs.count > p.baselines.es_grid**2:
+            raise ScenarioError(p.source, "baselines.es_grid", "the grid needs at least one candidate per UAV")
 
     def controller(self) -> type:
         from actors.controller import ESController

@@ -155,7 +155,7 @@ def run_episode(scenario: Scenario, seed: int, episode: int, policies: list[Poli
     """Run one episode to its end and return its world (for its records)."""
     for p in policies:
         p.begin_episode(episode, learning)
-    world = World(scenario, seed, episode, policies, scenario["output.trace_messages"])
+    world = World(scenario.params, seed, episode, policies, scenario["output.trace_messages"])
     world.run()
     return world
 

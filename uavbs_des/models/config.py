@@ -13,17 +13,33 @@ import math
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 from uavbs_des.models import constants as C
-from uavbs_des.models.checks import SubkeyError, boolean, choice, identifier, integer, number, numbers, points3, text
+from uavbs_des.models import mobility
+from uavbs_des.models.checks import (
+    REQUIRED,
+    SubkeyError,
+    boolean,
+    choice,
+    identifier,
+    integer,
+    number,
+    numbers,
+    points3,
+    text,
+)
 from uavbs_des.models.event_types import check_events, cross_check
 from uavbs_des.models.goal import GOALS
+from uavbs_des.models.params import Params
 from uavbs_des.models.placement import PLACEMENTS
 from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
+from uavbs_des.models.reward import reward_name
 
-MOBILITY_MODELS = ("random_walk", "random_waypoint")
+#: The built-in mobility models; others register themselves (uavbs_des.models.mobility)
+MOBILITY_MODELS = mobility.BUILT_INS
 LOSS_MODELS = ("iid", "gilbert_elliott")
 
 
@@ -123,11 +139,9 @@ SCHEMA: dict[str, Key] = {
     "devices.fresh_layout_each_episode": _k(
         boolean, False, "", "Draw a new initial layout in every episode (else one per run seed)."
     ),
-    "devices.mobility": _k(choice(*MOBILITY_MODELS), "random_walk", "", "Model of the mobile devices."),
-    "devices.speed_min_mps": _k(number(0, lo_open=True), 1.0, "m/s", "Lowest device speed."),
-    "devices.speed_max_mps": _k(number(0, lo_open=True), 5.0, "m/s", "Highest device speed."),
-    "devices.leg_s": _k(number(0, lo_open=True), 30.0, "s", "Duration of a random-walk leg."),
-    "devices.pause_max_s": _k(number(0), 10.0, "s", "Longest random-waypoint pause."),
+    "devices.mobility": _k(mobility.model_name, "random_walk", "", "Model of the mobile devices."),
+    # The built-in models' parameters; a registered model's own keys join a scenario that uses it.
+    **{k: _k(p.check, p.default, p.unit, p.doc) for k, p in mobility.scenario_keys(MOBILITY_MODELS).items()},
     "broadcast.message_bits": _k(integer(1), 32, "bit", "E, size of one connection-score message."),
     "broadcast.delay_s": _k(number(0), 0.0, "s", "Fixed one-way delay of every message."),
     "broadcast.delay_jitter_s": _k(number(0), 0.0, "s", "Extra delay, uniform in [0, jitter], per copy."),
@@ -177,6 +191,12 @@ SCHEMA: dict[str, Key] = {
         "e_t of Eq. 8: average (energy so far / decisions, the paper's 'average energy') or step "
         "(the energy of the last step).",
     ),
+    "learning.reward": _k(
+        reward_name,
+        "dqlsi",
+        "",
+        "Reward of a transition: dqlsi (Eq. 8) or a registered reward (docs/EXTENDING.md).",
+    ),
     "learning.learning_rate": _k(number(0, 1, lo_open=True), 0.1, "", "alpha of Eq. 7."),
     "learning.discount": _k(number(0, 1), 0.95, "", "gamma of Eq. 7."),
     "learning.epsilon_schedule": _k(choice(*EPSILON_SCHEDULES), "authors", "", "Exploration schedule."),
@@ -225,6 +245,9 @@ SCHEMA: dict[str, Key] = {
 }
 
 
+_BUILT_IN_MODEL_KEYS = frozenset(mobility.scenario_keys(MOBILITY_MODELS))
+
+
 def schema_markdown() -> str:
     """The table of every scenario key (README.md holds a copy; a test keeps them equal)."""
     lines = ["| key | default | unit | meaning |", "|---|---|---|---|"]
@@ -242,6 +265,7 @@ class Scenario:
     Attributes:
         values: Dotted key -> value.
         source: Where it came from (file path or ``<dict>``), for error messages.
+        params: The same values as typed, frozen :class:`uavbs_des.models.params.Params`.
     """
 
     values: Mapping[str, Any]
@@ -250,6 +274,12 @@ class Scenario:
 
     def __getitem__(self, key: str) -> Any:
         return self.values[key]
+
+    @cached_property
+    def params(self) -> Params:
+        """The typed, frozen parameters (:mod:`uavbs_des.models.params`), built once: what the
+        actors and policies receive instead of the dotted keys."""
+        return Params.from_values(self.values, self.source)
 
     def with_overrides(self, overrides: Mapping[str, Any], source: str = "--set") -> Scenario:
         """A new validated scenario with some dotted keys replaced (values already typed)."""
@@ -283,7 +313,7 @@ def flatten_tables(table: Mapping[str, Any], prefix: str = "") -> Iterable[tuple
 
 
 def _check_key(source: str, key: str, value: Any) -> Any:
-    spec = SCHEMA.get(key)
+    spec = SCHEMA.get(key) or mobility.key_spec(key)
     if spec is None:
         near = difflib.get_close_matches(key, SCHEMA, n=1)
         hint = f" (did you mean {near[0]}?)" if near else ""
@@ -296,7 +326,25 @@ def _check_key(source: str, key: str, value: Any) -> Any:
         raise ScenarioError(source, key, f"must be {e}, got {value!r}") from None
 
 
+def _model_keys(s: Scenario) -> Scenario:
+    """``s`` with the defaults of the keys of the mobility models it uses that it lacks."""
+    v = s.values
+    used = mobility.mobility_names(v)
+    for name in used:  # a model's parameter must not be one of the other keys, e.g. devices.static
+        clash = sorted(mobility.scenario_keys([name]).keys() & (SCHEMA.keys() - _BUILT_IN_MODEL_KEYS))
+        if clash:
+            raise ScenarioError(s.source, "devices.mobility", f"model {name!r} declares {clash[0]}, another key")
+    missing = {k: p for k, p in mobility.scenario_keys(used).items() if k not in v}
+    for key, p in missing.items():
+        if p.default is REQUIRED:
+            raise ScenarioError(s.source, key, "missing: the mobility model needs it")
+    if not missing:
+        return s
+    return Scenario({**v, **{k: p.default for k, p in missing.items()}}, s.source, s.overrides)
+
+
 def _cross_check(s: Scenario) -> Scenario:
+    s = _model_keys(s)
     v, src = s.values, s.source
     if v["uavs.altitude_min_m"] > v["uavs.altitude_max_m"]:
         raise ScenarioError(src, "uavs.altitude_min_m", "must not exceed uavs.altitude_max_m")
@@ -327,6 +375,7 @@ def _cross_check(s: Scenario) -> Scenario:
             cross_check(v)
         except SubkeyError as e:
             raise ScenarioError(src, "events" + e.subkey, e.message) from None
+    s.params  # noqa: B018 - built once, at validation: the actors' typed view of the scenario
     return s
 
 
