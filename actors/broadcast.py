@@ -8,6 +8,12 @@ plus uniform random delay -- delivery is a SimPy timeout with a callback, the pa
 (N - 1) x E bits. A copy that reaches a UAV no longer flying is counted lost (receiver gone),
 so that delivered + lost = sent once the episode is over.
 
+With ``sensing.neighbours = "messages"`` a copy also carries the sender's position at the send
+instant, and E grows by :data:`uavbs_des.models.constants.POSITION_BITS` (:attr:`BroadcastParams.copy_bits`).
+With ``broadcast.link_model = "queue"`` each sender transmits one copy at a time through a FIFO
+buffer (:class:`uavbs_des.models.link.TransmitQueue`); a copy offered to a full buffer is
+dropped -- counted lost, and in ``dropped_queue`` -- and draws nothing more.
+
 A perfect channel (no loss, no delay, no jitter, an infinite link rate, no impairment) --
 the paper's -- needs no timeout per broadcast: every copy sent at an instant is delivered by
 one shared zero-delay event of that instant, in the order sent, which is where and in which
@@ -25,6 +31,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import simpy
 
+from uavbs_des.models.constants import POSITION_BITS
+from uavbs_des.models.link import TransmitQueue
+
 if TYPE_CHECKING:
     from actors.world import World
 
@@ -34,7 +43,7 @@ class BroadcastParams:
     """Channel parameters (see the ``broadcast.*`` scenario keys).
 
     Attributes:
-        message_bits: E, bits of one copy.
+        message_bits: E, bits of the score message (a copy is :attr:`copy_bits`).
         delay_s: Fixed one-way delay (s).
         delay_jitter_s: Extra delay uniform in [0, jitter] per copy (s).
         loss_probability: Loss probability of a copy (of the good state for GE).
@@ -44,6 +53,9 @@ class BroadcastParams:
         range_m: Largest UAV-to-UAV distance of a link (m).
         link_rate_bps: Link rate (bit/s); each copy is delayed E / rate more (serialisation).
         period_steps: An agent broadcasts at every k-th of its decisions.
+        link_model: ``ideal`` (copies serialised in parallel) or ``queue`` (one at a time, FIFO).
+        queue_copies: ``queue``: a sender's buffer (copies, the one on the air included).
+        carries_position: Copies carry the sender's position (``sensing.neighbours = "messages"``).
     """
 
     message_bits: int
@@ -57,6 +69,14 @@ class BroadcastParams:
     range_m: float = math.inf
     link_rate_bps: float = math.inf
     period_steps: int = 1
+    link_model: str = "ideal"
+    queue_copies: int = 30
+    carries_position: bool = False
+
+    @property
+    def copy_bits(self) -> int:
+        """E of one copy (bit): ``message_bits``, plus the position if it carries one."""
+        return self.message_bits + (POSITION_BITS if self.carries_position else 0)
 
 
 @dataclass(frozen=True)
@@ -88,17 +108,21 @@ class Impairment:
 
 
 class Inbox:
-    """What one UAV has received: the latest score of each other UAV and when it was sent."""
+    """What one UAV has received: the latest score (and position, if messages carry one) of
+    each other UAV and when it was sent."""
 
     def __init__(self, n_uavs: int) -> None:
         self.score = np.full(n_uavs, np.nan)
         self.sent_s = np.full(n_uavs, np.nan)
+        self.xyz = np.full((n_uavs, 3), np.nan)
 
-    def receive(self, sender: int, score: float, sent_s: float) -> None:
+    def receive(self, sender: int, score: float, sent_s: float, xyz=None) -> None:
         # Keep the newest information: a copy overtaken by a later one (jitter) is stale.
         if not self.sent_s[sender] >= sent_s:
             self.score[sender] = score
             self.sent_s[sender] = sent_s
+            if xyz is not None:
+                self.xyz[sender] = xyz
 
     def view(self, now: float, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(scores, ages in s) as of ``now``; NaN where nothing fresh enough was received."""
@@ -110,16 +134,27 @@ class Inbox:
             age[stale] = np.nan
         return score, age
 
+    def positions(self, now: float, max_age_s: float) -> np.ndarray:
+        """(N, 3) positions received (m), aged as :meth:`view`'s scores: NaN rows where none is
+        fresh enough."""
+        xyz = self.xyz.copy()
+        if max_age_s != math.inf:
+            xyz[now - self.sent_s > max_age_s] = np.nan
+        return xyz
+
 
 class BroadcastChannel:
     """The channel actor of one episode.
 
     Attributes:
         sent, delivered, lost, lost_receiver_gone, bits: Per-sender counters (copies; bits).
+        dropped_queue: Per sender, copies dropped at a full transmit buffer (``queue`` link;
+            counted in ``lost`` too, so delivered + lost = sent still holds).
         max_bits_per_agent_step: Largest bit cost of one agent's broadcast in one step.
         trace: Every copy as (sent_s, sender, receiver, step, bits, outcome, arrival_s) when
             tracing is on, else None; outcome is delivered, lost, receiver_gone (it reached a
-            UAV no longer flying) or in_flight_at_end (the episode ended first).
+            UAV no longer flying), dropped_queue (a full transmit buffer) or in_flight_at_end
+            (the episode ended first).
     """
 
     def __init__(self, world: World, params: BroadcastParams, rng: np.random.Generator, trace: bool = False) -> None:
@@ -133,6 +168,8 @@ class BroadcastChannel:
         self.lost = np.zeros(n, dtype=np.int64)
         self.lost_receiver_gone = np.zeros(n, dtype=np.int64)
         self.bits = np.zeros(n, dtype=np.int64)
+        self.dropped_queue = np.zeros(n, dtype=np.int64)
+        self._queues = [TransmitQueue(params.queue_copies) for _ in range(n)] if params.link_model == "queue" else None
         self.max_bits_per_agent_step = 0
         self.impairments: list[Impairment] = []
         self._ge_bad = np.zeros((n, n), dtype=bool)
@@ -140,19 +177,19 @@ class BroadcastChannel:
         self._in_flight: dict[simpy.Event, tuple] = {}  # tracing only: copies not yet arrived
         # A perfect channel delivers through one zero-delay event per instant (see the module).
         self._perfect = self._is_perfect(params)
-        self._due: list[tuple] = []  # (sender, receivers, score, sent_s, step) of the pending event
+        self._due: list[tuple] = []  # (sender, receivers, score, sent_s, step, xyz) of the pending event
         self._due_event: simpy.Event | None = None
 
     @staticmethod
     def _is_perfect(p: BroadcastParams) -> bool:
         """No loss and no delay of any kind: every copy arrives in its own instant."""
         lossless = p.loss_model == "iid" and p.loss_probability == 0.0
-        return lossless and p.delay_s == 0.0 and p.delay_jitter_s == 0.0 and p.message_bits / p.link_rate_bps == 0.0
+        return lossless and p.delay_s == 0.0 and p.delay_jitter_s == 0.0 and p.copy_bits / p.link_rate_bps == 0.0
 
     @property
     def bit_budget(self) -> int:
         """(N - 1) x E: most bits one agent may spend on one step's broadcast."""
-        return (self.world.n_uavs - 1) * self.p.message_bits
+        return (self.world.n_uavs - 1) * self.p.copy_bits
 
     def impair(self, impairment: Impairment) -> None:
         """Add a regional or global impairment (jamming, blackout) from now on."""
@@ -180,25 +217,38 @@ class BroadcastChannel:
         k = len(receivers)
         if k == 0:
             return 0
-        bits = k * self.p.message_bits
+        bits = k * self.p.copy_bits
         assert bits <= self.bit_budget  # a graph of N nodes gives at most N - 1 neighbours
         self.sent[sender] += k
         self.bits[sender] += bits
         self.max_bits_per_agent_step = max(self.max_bits_per_agent_step, bits)
         # A loss draw and a jitter draw per copy: a fixed use of the stream whatever happens.
         u_loss, u_jitter = self.rng.random((2, k)).tolist()
+        # The sender's position as it sends (read-only; a copy, since the world's array moves).
+        xyz = self.world.uav_position(sender) if self.p.carries_position else None
         if self._perfect and not self.impairments:
             if self._due_event is None:
                 self._due_event = simpy.Timeout(self.env, 0.0)
                 self._due_event.callbacks.append(self._arrive_due)
-            self._due.append((sender, receivers, score, now, step))
+            self._due.append((sender, receivers, score, now, step, xyz))
             return k
         xy = self.world.uav_xy_now().tolist() if self.impairments else None
-        serialisation_s = self.p.message_bits / self.p.link_rate_bps  # 0.0 at an infinite rate
+        serialisation_s = self.p.copy_bits / self.p.link_rate_bps  # 0.0 at an infinite rate
+        queue = self._queues[sender] if self._queues is not None else None
         arrivals: dict[float, list[int]] = {}  # copies with equal delays share one event
         for j, r in enumerate(receivers):
+            if queue is not None:  # one copy at a time: on the air from when the radio is free
+                done = queue.offer(now, serialisation_s)
+                if done is None:
+                    self.lost[sender] += 1
+                    self.dropped_queue[sender] += 1
+                    self._log(now, sender, r, step, "dropped_queue", math.nan)
+                    continue
+                on_air_s = done - now
+            else:
+                on_air_s = serialisation_s
             p_loss = self._loss_probability(sender, r)
-            delay = self.p.delay_s + serialisation_s + self.p.delay_jitter_s * u_jitter[j]
+            delay = self.p.delay_s + on_air_s + self.p.delay_jitter_s * u_jitter[j]
             for imp in self.impairments:
                 if imp.covers(now, xy[sender]) or imp.covers(now, xy[r]):
                     p_loss = 1.0 - (1.0 - p_loss) * (1.0 - imp.extra_loss)
@@ -210,7 +260,7 @@ class BroadcastChannel:
                 arrivals.setdefault(delay, []).append(r)
         for delay, group in arrivals.items():
             ev = simpy.Timeout(self.env, delay)
-            ev.callbacks.append(partial(self._arrive, sender, group, score, now, step))
+            ev.callbacks.append(partial(self._arrive, sender, group, score, now, step, xyz))
             if self.trace is not None:
                 self._in_flight[ev] = (now, sender, group, step)
         return k
@@ -225,13 +275,13 @@ class BroadcastChannel:
             self._ge_bad[sender, receiver] = bad
         return self.p.ge_loss_bad if bad else self.p.loss_probability
 
-    def _arrive(self, sender: int, receivers: list[int], score: int, sent_s: float, step: int, ev) -> None:
+    def _arrive(self, sender: int, receivers: list[int], score: int, sent_s: float, step: int, xyz, ev) -> None:
         if self.trace is not None and ev is not None:
             del self._in_flight[ev]
         for r in receivers:
             uav = self.world.uavs[r]
             if uav.active:
-                uav.inbox.receive(sender, score, sent_s)
+                uav.inbox.receive(sender, score, sent_s, xyz)
                 self.delivered[sender] += 1
                 self._log(sent_s, sender, r, step, "delivered", self.env.now)
             else:
@@ -242,15 +292,15 @@ class BroadcastChannel:
     def _arrive_due(self, ev) -> None:
         """The shared zero-delay event of an instant: deliver its copies in the order sent."""
         due, self._due, self._due_event = self._due, [], None
-        for sender, receivers, score, sent_s, step in due:
-            self._arrive(sender, receivers, score, sent_s, step, None)
+        for sender, receivers, score, sent_s, step, xyz in due:
+            self._arrive(sender, receivers, score, sent_s, step, xyz, None)
 
     def close(self) -> None:
         """End of episode: copies still in flight can reach nobody, so they count as lost."""
         in_flight = self.sent - self.delivered - self.lost
         self.lost += in_flight
         self.lost_receiver_gone += in_flight
-        waiting = [(sent_s, sender, group, step) for sender, group, _, sent_s, step in self._due]
+        waiting = [(sent_s, sender, group, step) for sender, group, _, sent_s, step, _ in self._due]
         for sent_s, sender, group, step in [*self._in_flight.values(), *waiting]:
             for r in group:
                 self._log(sent_s, sender, r, step, "in_flight_at_end", math.nan)
@@ -259,4 +309,4 @@ class BroadcastChannel:
 
     def _log(self, sent_s, sender, receiver, step, outcome, arrival_s) -> None:
         if self.trace is not None:
-            self.trace.append((sent_s, sender, receiver, step, self.p.message_bits, outcome, arrival_s))
+            self.trace.append((sent_s, sender, receiver, step, self.p.copy_bits, outcome, arrival_s))

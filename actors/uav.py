@@ -33,6 +33,8 @@ from actors.broadcast import Inbox
 from actors.timing import Late
 from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
 from uavbs_des.models.reward import comparable_local_totals, dqlsi_reward, flying_scores
+from uavbs_des.models.sensing import received_distances, sensed_distances
+from uavbs_des.models.streams import stream
 
 if TYPE_CHECKING:
     from actors.world import World
@@ -126,6 +128,9 @@ class UAV:
         self.battery = battery
         self.start_delay_s = start_delay_s
         self.inbox = Inbox(world.n_uavs)
+        # The sensor's noise draws, its own stream: only made when there is noise to draw.
+        noisy = world.sensing.noise_m > 0.0
+        self._sensing_rng = stream(world.seed, "uav", index, "sensing", world.episode) if noisy else None
         self.record = AgentRecord()
         self.active = True
         self.at_goal = False
@@ -214,8 +219,10 @@ class UAV:
         """The agent's local observation now, with its own score ``score``."""
         w, now = self.world, self.env.now
         xyz = w.uav_xyz_now()
-        d = np.sqrt(((xyz - xyz[self.index]) ** 2).sum(axis=1))
-        d[~w.active] = np.nan
+        if w.sensing.from_messages:  # the latest positions received, aged like the scores
+            d = received_distances(xyz[self.index], self.inbox.positions(now, w.max_age_s))
+        else:
+            d = sensed_distances(w.sensing, self.index, xyz, w.active, self._sensing_rng)
         others = w.others[self.index]
         scores, ages = self.inbox.view(now, w.max_age_s)
         held, dist = scores[others], d[others]

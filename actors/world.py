@@ -28,6 +28,7 @@ from uavbs_des.models.goal import GoalRule, make_goal
 from uavbs_des.models.placement import place_devices
 from uavbs_des.models.policy import Policy
 from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
+from uavbs_des.models.sensing import SensingParams
 from uavbs_des.models.streams import stream, streams
 
 
@@ -86,8 +87,14 @@ def rotor_params(s: Scenario) -> RotorcraftParams:
 
 
 def broadcast_params(s: Scenario) -> BroadcastParams:
-    """The channel model of a scenario."""
-    return BroadcastParams(**{f: s[f"broadcast.{f}"] for f in BroadcastParams.__dataclass_fields__})
+    """The channel model of a scenario (copies carry positions with ``sensing.neighbours = "messages"``)."""
+    keys = [f for f in BroadcastParams.__dataclass_fields__ if f != "carries_position"]
+    return BroadcastParams(**{f: s[f"broadcast.{f}"] for f in keys}, carries_position=sensing_params(s).from_messages)
+
+
+def sensing_params(s: Scenario) -> SensingParams:
+    """The information model of a scenario (``sensing.*``)."""
+    return SensingParams(**{f: s[f"sensing.{f}"] for f in SensingParams.__dataclass_fields__})
 
 
 def mobility_params(s: Scenario) -> MobilityParams:
@@ -180,6 +187,7 @@ class World:
         self.decision_period_s = s["uavs.decision_period_s"]
         self.max_steps = s["learning.max_steps"]
         self.max_age_s = s["broadcast.max_age_s"]
+        self.sensing = sensing_params(s)
         self.average_energy_term = s["learning.energy_term"] == "average"
         self.radio = radio_params(s)
         rotor = rotor_params(s)

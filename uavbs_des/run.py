@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from actors.world import World, q_learner, state_space
+from actors.world import World, broadcast_params, q_learner, state_space
 from uavbs_des import __version__
 from uavbs_des.models.config import Scenario
 from uavbs_des.models.event_types import uav_slots
@@ -39,6 +39,7 @@ AGENT_COLUMNS = (
     "messages_sent",
     "messages_delivered",
     "messages_lost",
+    "messages_dropped_queue",
     "bits",
 )
 #: The network at placement, in overall.csv (``placement_<key>``) and summary.json (``placement``).
@@ -62,6 +63,7 @@ EPISODE_COLUMNS = (
     "messages_sent",
     "messages_delivered",
     "messages_lost",
+    "messages_dropped_queue",
     "bits",
     "max_bits_per_agent_step",
 )
@@ -127,9 +129,13 @@ class RunResult:
             "area_km2": mean("area_km2"),
             "energy_kj": mean("energy_kj"),
             "energy_kj_per_agent": mean("energy_kj") / n_slots,
-            "messages": {k: int(sum(r[f"messages_{k}"] for r in rows)) for k in ("sent", "delivered", "lost")}
+            # lost includes dropped_queue (copies refused by a full transmit buffer).
+            "messages": {
+                k: int(sum(r[f"messages_{k}"] for r in rows)) for k in ("sent", "delivered", "lost", "dropped_queue")
+            }
             | {"bits": int(sum(r["bits"] for r in rows))},
-            "bit_budget_per_agent_step": (n_slots - 1) * self.scenario["broadcast.message_bits"],
+            # (N - 1) x E, E the bits of one copy (with the position under sensing.neighbours = "messages").
+            "bit_budget_per_agent_step": (n_slots - 1) * broadcast_params(self.scenario).copy_bits,
             "max_bits_per_agent_step": int(max(r["max_bits_per_agent_step"] for r in rows)),
             "deaths": self.deaths,
             "events_fired": len(self.event_rows),
@@ -183,6 +189,7 @@ def episode_rows(world: World, phase: str) -> tuple[list[dict], dict]:
                 "messages_sent": int(ch.sent[u.index]),
                 "messages_delivered": int(ch.delivered[u.index]),
                 "messages_lost": int(ch.lost[u.index]),
+                "messages_dropped_queue": int(ch.dropped_queue[u.index]),
                 "bits": int(ch.bits[u.index]),
             }
         )
@@ -208,6 +215,7 @@ def episode_rows(world: World, phase: str) -> tuple[list[dict], dict]:
         "messages_sent": int(ch.sent.sum()),
         "messages_delivered": int(ch.delivered.sum()),
         "messages_lost": int(ch.lost.sum()),
+        "messages_dropped_queue": int(ch.dropped_queue.sum()),
         "bits": int(ch.bits.sum()),
         "max_bits_per_agent_step": int(ch.max_bits_per_agent_step),
     }

@@ -20,8 +20,10 @@ from uavbs_des.models import constants as C
 from uavbs_des.models.checks import SubkeyError, boolean, choice, integer, number, numbers, points3, text
 from uavbs_des.models.event_types import check_events, cross_check
 from uavbs_des.models.goal import GOALS
+from uavbs_des.models.link import LINK_MODELS
 from uavbs_des.models.placement import PLACEMENTS
 from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
+from uavbs_des.models.sensing import NEIGHBOUR_SOURCES
 
 #: DQLSI, the paper's three baselines, and the cited papers' own IS and CQL (uavbs_des.models.baselines)
 METHODS = ("dqlsi", "cql", "is", "es", "is_mozaffari", "cql_centroid")
@@ -149,11 +151,41 @@ SCHEMA: dict[str, Key] = {
         number(0, lo_open=True),
         math.inf,
         "bit/s",
-        "Link rate; each copy is delayed E / rate more (serialisation, no queueing).",
+        "Link rate; each copy is delayed E / rate more (serialisation; queued with link_model = queue).",
+    ),
+    "broadcast.link_model": _k(
+        choice(*LINK_MODELS),
+        "ideal",
+        "",
+        "ideal: every copy serialised at once, in parallel (no queue); queue: a sender transmits one "
+        "copy at a time at link_rate_bps through a FIFO buffer of queue_copies (docs/MODEL.md).",
+    ),
+    "broadcast.queue_copies": _k(
+        integer(1),
+        30,
+        "copy",
+        "queue link: most copies in a sender's buffer, the one on the air included; more are dropped "
+        "(ours: ten broadcasts of the paper's four UAVs).",
     ),
     "broadcast.period_steps": _k(integer(1), 1, "step", "An agent broadcasts every k-th decision."),
     "broadcast.max_age_s": _k(
-        number(0, lo_open=True), math.inf, "s", "Received scores older than this count as missing."
+        number(0, lo_open=True),
+        math.inf,
+        "s",
+        "Received scores (and positions, with sensing.neighbours = messages) older than this count as missing.",
+    ),
+    "sensing.neighbours": _k(
+        choice(*NEIGHBOUR_SOURCES),
+        "sensor",
+        "",
+        "Where neighbour distances come from: sensor (measured on board, the paper's assumption) or "
+        "messages (the latest position received in a broadcast, which then carries 48 more bits).",
+    ),
+    "sensing.range_m": _k(
+        number(0, lo_open=True), math.inf, "m", "sensor: UAVs farther than this (true distance) are not sensed."
+    ),
+    "sensing.noise_m": _k(
+        number(0), 0.0, "m", "sensor: standard deviation of a Gaussian error per axis of a neighbour's position."
     ),
     "learning.episodes": _k(integer(1), 100, "", "Learning episodes (--episodes)."),
     "learning.eval_episodes": _k(
@@ -323,6 +355,12 @@ def _cross_check(s: Scenario) -> Scenario:
                 "uavs.start_positions_m",
                 f"position {i} {[x, y, z]} lies outside the area or altitude band",
             )
+    if v["broadcast.link_model"] == "queue" and v["broadcast.link_rate_bps"] == math.inf:
+        raise ScenarioError(src, "broadcast.link_model", '"queue" needs a finite broadcast.link_rate_bps')
+    if v["sensing.neighbours"] == "messages":
+        for key in ("sensing.range_m", "sensing.noise_m"):
+            if v[key] != SCHEMA[key].default:
+                raise ScenarioError(src, key, 'applies to sensing.neighbours = "sensor" only')
     if v.get("events"):
         try:
             cross_check(v)

@@ -42,3 +42,11 @@ INDUCED_VELOCITY_MPS = math.sqrt(AIRCRAFT_WEIGHT_N / (2.0 * AIR_DENSITY_KGM3 * R
 # --- Radio (our defaults; the paper gives no numbers, see scenarios/paper/*.toml) ----------
 #: Thermal noise density at 290 K (dBm/Hz).
 THERMAL_NOISE_DBM_PER_HZ = -174.0
+
+# --- Messages between UAVs (ours) ------------------------------------------------------------
+#: Bits a broadcast adds to carry its sender's position (``sensing.neighbours = "messages"``):
+#: x, y and h each as an unsigned 16-bit count of decimetres, i.e. 0-6553.5 m at 0.1 m -- the
+#: paper's 1 km area and 400 m ceiling with room to spare, at a resolution far below the 20 m
+#: step and the 200 m distance bins (so the simulation carries the exact position and does not
+#: model the 5 cm rounding). 3 x 16 = 48 bits, added to E = ``broadcast.message_bits``.
+POSITION_BITS = 3 * 16
