@@ -12,7 +12,7 @@ With ``sensing.neighbours = "messages"`` a copy also carries the sender's positi
 instant, and E grows by :data:`uavbs_des.models.constants.POSITION_BITS` (:attr:`BroadcastParams.copy_bits`).
 With ``broadcast.link_model = "queue"`` each sender transmits one copy at a time through a FIFO
 buffer (:class:`uavbs_des.models.link.TransmitQueue`); a copy offered to a full buffer is
-dropped -- counted lost, and in ``dropped_queue`` -- and draws nothing more.
+dropped -- counted lost, and in ``dropped_queue`` -- and does not advance a Gilbert-Elliott chain.
 
 A perfect channel (no loss, no delay, no jitter, an infinite link rate, no impairment) --
 the paper's -- needs no timeout per broadcast: every copy sent at an instant is delivered by

@@ -19,13 +19,14 @@ def run_script(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 def test_comm_cost_figures_script_on_a_tiny_sweep(tmp_path: Path):
-    # The study's own sweep file with 2 seeds, 1 learning episode and 15-step episodes.
+    # The study's own sweep file with 2 seeds, 1 learning and 1 evaluation episode of at most 15 steps.
     text = (ROOT / "scenarios/studies/comm_cost.toml").read_text()
     text = text.replace('scenario = "../paper/', f'scenario = "{(ROOT / "scenarios/paper").as_posix()}/')
     text = re.sub(r"^seeds = \d+", "seeds = 2", text, flags=re.M)
     text = re.sub(r'^"learning.episodes" = \d+', '"learning.episodes" = 1', text, flags=re.M)
-    text = re.sub(r'^"learning.max_steps" = \d+', '"learning.max_steps" = 15', text, flags=re.M)
-    assert "seeds = 2" in text and '"learning.episodes" = 1' in text
+    text = re.sub(r'^"learning.eval_episodes" = \d+', '"learning.eval_episodes" = 1', text, flags=re.M)
+    text = text.replace("[set]\n", '[set]\n"learning.max_steps" = 15\n')
+    assert "seeds = 2" in text and '"learning.eval_episodes" = 1' in text and '"learning.max_steps" = 15' in text
     sweep = tmp_path / "tiny.toml"
     sweep.write_text(text)
     figs = tmp_path / "figs"

@@ -558,6 +558,7 @@ class UAVBSParallelEnv(ParallelEnv):
             "messages_sent": int(ch.sent[j]),
             "messages_delivered": int(ch.delivered[j]),
             "messages_lost": int(ch.lost[j]),
+            "messages_dropped_queue": int(ch.dropped_queue[j]),
             "bits": int(ch.bits[j]),
             "connected_fraction": connected,
             "at_goal": bool(uav.at_goal),

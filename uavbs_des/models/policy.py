@@ -30,7 +30,8 @@ class Observation:
         step: Decision step within the episode (0 at the first decision).
         position_m: (x, y, h) of the UAV (m).
         neighbour_distances_m: 3-D distance (m) to every other UAV, in index order, NaN for a
-            UAV that is no longer flying (sensed locally, not over the channel).
+            UAV that is no longer flying or not sensed; sensed on board or learnt from the
+            broadcasts, see :mod:`uavbs_des.models.sensing`.
         score: C, devices this UAV serves now.
         neighbour_scores: Latest score received from every other UAV, NaN if none received.
         neighbour_ages_s: Age (s) of those scores, NaN if none received.
