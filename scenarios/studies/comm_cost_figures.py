@@ -245,13 +245,22 @@ def twin(sweep: Sweep, i: int) -> int | None:
 
 
 def table(sweep: Sweep, data) -> str:
-    """Markdown: every point, its outcome means +- 95 % CI and paired differences."""
-    col = "placement_connected_fraction"
+    """Markdown: every point, its outcome means +- 95 % CI and the paired differences (from the
+    same model's perfect channel; messages minus sensor at the same channel) of the connected
+    fraction and the time to placement."""
+    con, tim = "placement_connected_fraction", "placement_time_s"
     head = (
-        "| point | model | changed | runs | placed | connected at placement | diff. from perfect "
-        "| messages - sensor | time to placement s | energy/agent kJ | bits/agent/step | delivered | dropped |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "| point | model | changed | runs (placed) | connected at placement | vs perfect | messages - sensor "
+        "| time to placement s | vs perfect | messages - sensor | energy/agent kJ | bits/agent/step "
+        "| delivered | dropped |\n|" + "---|" * 14 + "\n"
     )
+
+    def diff(a, b, col, digits=3):
+        if a is None or b is None or a is b:
+            return ""
+        m, h = paired(a, b, col)
+        return f"{m:+.{digits}f} +- {h:.{digits}f}"
+
     lines = []
     for p in sweep.points:
         if p.index not in data:
@@ -263,22 +272,20 @@ def table(sweep: Sweep, data) -> str:
             if k in changed(sweep, p.values)
         )
         base = data.get(perfect(sweep, mode))
-        c, ch = mean_ci(d[col])
-        diff = "" if base is None or base is d else "{:+.3f} +- {:.3f}".format(*paired(base, d, col))
         other = twin(sweep, p.index)
-        vs = ""
-        if mode == "messages" and other is not None and other in data:
-            vs = "{:+.3f} +- {:.3f}".format(*paired(data[other], d, col))
-        t, th = mean_ci(d["placement_time_s"])
+        sensor = data.get(other) if mode == "messages" and other is not None else None
+        c, ch = mean_ci(d[con])
+        t, th = mean_ci(d[tim])
         e, eh = mean_ci(d["placement_energy_kj_per_agent"])
-        placed = int(np.isfinite(d[col]).sum())
+        placed = int(np.isfinite(d[con]).sum())
         sent = d["messages_sent"]
         dl = (d["messages_delivered"] / sent).mean()
         dq = (d["messages_dropped_queue"] / sent).mean()
         lines.append(
-            f"| {p.index} | {mode} | {what or 'perfect channel'} | {len(d['seed'])} | {placed} "
-            f"| {c:.3f} +- {ch:.3f} | {diff} | {vs} | {t:.1f} +- {th:.1f} | {e:.2f} +- {eh:.2f} "
-            f"| {d['bits_per_agent_step'].mean():.1f} | {dl:.3f} | {dq:.3f} |"
+            f"| {p.index} | {mode} | {what or 'perfect channel'} | {len(d['seed'])} ({placed}) "
+            f"| {c:.3f} +- {ch:.3f} | {diff(base, d, con)} | {diff(sensor, d, con)} "
+            f"| {t:.1f} +- {th:.1f} | {diff(base, d, tim, 1)} | {diff(sensor, d, tim, 1)} "
+            f"| {e:.2f} +- {eh:.2f} | {d['bits_per_agent_step'].mean():.1f} | {dl:.3f} | {dq:.3f} |"
         )
     return head + "\n".join(lines) + "\n"
 
