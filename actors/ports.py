@@ -21,6 +21,7 @@ from actors.devices import DeviceField
 from uavbs_des.models.channel import RadioParams
 from uavbs_des.models.params import BroadcastParams, Params
 from uavbs_des.models.reward import Reward
+from uavbs_des.models.sensing import SensingParams
 
 
 class Endpoint(Protocol):
@@ -90,6 +91,9 @@ class UAVWorld(Fleet, Protocol):
     max_age_s: float
     average_energy_term: bool
     reward: Reward
+    sensing: SensingParams
+    seed: int
+    episode: int
     horizontal_step_m: float
     vertical_step_m: float
     speed_mps: float

@@ -86,6 +86,7 @@ class World:
         self.decision_period_s = p.uavs.decision_period_s
         self.max_steps = p.learning.max_steps
         self.max_age_s = p.broadcast.max_age_s
+        self.sensing = p.sensing
         self.average_energy_term = p.learning.energy_term == "average"
         #: The reward of a transition (the scenario's strategy, learning.reward).
         self.reward: Reward = p.reward

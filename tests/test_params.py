@@ -44,7 +44,12 @@ def test_every_key_is_a_field_with_its_value(path):
 
 def test_every_field_is_a_key():
     """No field that no scenario key fills (a new key needs a field, a field needs a key)."""
-    sectioned = {f"{name}.{f.name}" for name, kind in P.SECTIONS.items() for f in dataclasses.fields(kind)}
+    sectioned = {
+        f"{name}.{f.name}"
+        for name, kind in P.SECTIONS.items()
+        for f in dataclasses.fields(kind)
+        if not f.metadata.get("derived")  # e.g. broadcast.carries_position, from sensing.neighbours
+    }
     derived = {"n_slots", "source", "reward", "mobility_models"}  # computed or built, not read from a key
     top = {f.name for f in dataclasses.fields(P.Params)} - set(P.SECTIONS) - derived
     assert sectioned | top == set(SCHEMA)
@@ -86,6 +91,12 @@ def test_start_positions_given_then_spread_on_the_south_border():
     got = P.start_positions(s.params)
     # UAVs 1 and 2 at ((j + 0.5) * 900 / 3, 0, altitude_min_m = 200).
     np.testing.assert_array_equal(got, [[100.0, 50.0, 250.0], [450.0, 0.0, 200.0], [750.0, 0.0, 200.0]])
+
+
+def test_copies_carry_positions_exactly_with_messages():
+    for mode, carries, bits in (("sensor", False, 32), ("messages", True, 32 + 48)):
+        b = defaults().with_overrides({"sensing.neighbours": mode}).params.broadcast
+        assert (b.carries_position, b.copy_bits) == (carries, bits)
 
 
 def test_mobility_models_are_built_once_with_their_keys():

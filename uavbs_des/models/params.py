@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
 from uavbs_des.models.channel import RadioParams
+from uavbs_des.models.constants import POSITION_BITS
 from uavbs_des.models.energy import RotorcraftParams
 from uavbs_des.models.event_types import uav_slots
 from uavbs_des.models.goal import GoalRule, make_goal
@@ -32,6 +33,7 @@ from uavbs_des.models.mobility import MobilityModel, make_mobility, mobility_nam
 from uavbs_des.models.placement import place_devices
 from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
 from uavbs_des.models.reward import Reward, make_reward
+from uavbs_des.models.sensing import SensingParams
 from uavbs_des.models.streams import stream
 
 # --- the sections --------------------------------------------------------------------------
@@ -149,6 +151,10 @@ class BroadcastParams:
         link_rate_bps: Link rate (bit/s); each copy is delayed E / rate more (serialisation).
         period_steps: An agent broadcasts at every k-th of its decisions.
         max_age_s: Received scores older than this count as missing (s).
+        link_model: ``ideal`` (copies serialised in parallel) or ``queue`` (one at a time, FIFO).
+        queue_copies: ``queue``: a sender's buffer (copies, the one on the air included).
+        carries_position: Copies carry the sender's position (``sensing.neighbours =
+            "messages"``); derived from the ``sensing`` section, not a key of its own.
     """
 
     message_bits: int
@@ -163,6 +169,14 @@ class BroadcastParams:
     link_rate_bps: float = math.inf
     period_steps: int = 1
     max_age_s: float = math.inf
+    link_model: str = "ideal"
+    queue_copies: int = 30
+    carries_position: bool = field(default=False, metadata={"derived": True})
+
+    @property
+    def copy_bits(self) -> int:
+        """E of one copy (bit): ``message_bits``, plus the position if it carries one."""
+        return self.message_bits + (POSITION_BITS if self.carries_position else 0)
 
 
 @dataclass(frozen=True)
@@ -267,6 +281,7 @@ SECTIONS: dict[str, type] = {
     "energy": RotorcraftParams,
     "devices": DeviceParams,
     "broadcast": BroadcastParams,
+    "sensing": SensingParams,
     "learning": LearningParams,
     "metrics": MetricsParams,
     "output": OutputParams,
@@ -284,7 +299,7 @@ class Params:
     Build it with ``scenario.params`` (:meth:`from_values` of the validated values).
 
     Attributes:
-        area, uavs, channel, energy, devices, broadcast, learning, metrics, output, baselines:
+        area, uavs, channel, energy, devices, broadcast, sensing, learning, metrics, output, baselines:
             The sections (``energy`` is the propulsion model's :class:`RotorcraftParams`).
         name: Free-text name of the scenario.
         seed: The scenario's run seed.
@@ -305,6 +320,7 @@ class Params:
     energy: RotorcraftParams
     devices: DeviceParams
     broadcast: BroadcastParams
+    sensing: SensingParams
     learning: LearningParams
     metrics: MetricsParams
     output: OutputParams
@@ -325,6 +341,8 @@ class Params:
         Lists become tuples, so that the whole object is immutable (but the event tables).
         """
         sections = {name: _section(kind, name, values) for name, kind in SECTIONS.items()}
+        from_messages = sections["sensing"].from_messages
+        sections["broadcast"] = replace(sections["broadcast"], carries_position=from_messages)
         return cls(
             **sections,
             name=values["name"],
@@ -360,7 +378,7 @@ def _frozen(value: Any) -> Any:
 
 
 def _section(kind: type, name: str, values: Mapping[str, Any]) -> Any:
-    return kind(**{f.name: _frozen(values[f"{name}.{f.name}"]) for f in fields(kind)})
+    return kind(**{f.name: _frozen(values[f"{name}.{f.name}"]) for f in fields(kind) if not f.metadata.get("derived")})
 
 
 # --- what the world and the policies are built from ----------------------------------------
