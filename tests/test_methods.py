@@ -11,6 +11,7 @@ import pytest
 
 from uavbs_des import methods as M
 from uavbs_des import paper as P
+from uavbs_des.models import registry
 from uavbs_des.models.config import ScenarioError, defaults, load_scenario
 from uavbs_des.reproduce_report import curves
 from uavbs_des.reproduce_tasks import Task, execute, scenario_dir
@@ -119,8 +120,8 @@ def test_an_installed_package_provides_a_method_through_its_entry_point(monkeypa
             return Plugin
 
     seen = []
-    monkeypatch.setattr(M, "entry_points", lambda group: seen.append(group) or [EntryPoint()])
-    monkeypatch.setattr(M, "_plugins_loaded", False)
+    monkeypatch.setattr(registry, "entry_points", lambda group: seen.append(group) or [EntryPoint()])
+    monkeypatch.setattr(M.REGISTRY, "_plugins_loaded", False)
     try:
         assert M.method_of("dqlsi").label == "DQLSI" and seen == []  # registered names need no look-up
         assert isinstance(M.method_of("from_package"), Plugin) and seen == [M.ENTRY_POINT_GROUP]

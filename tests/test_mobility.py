@@ -432,7 +432,7 @@ def test_registration_rules():
 
     with pytest.raises(ValueError, match="already registered"):
         mob.register_mobility("random_walk")(Still)
-    with pytest.raises(ValueError, match="other than 'static'"):
+    with pytest.raises(ValueError, match="'static' is taken"):
         mob.register_mobility("static")(Still)
     with pytest.raises(TypeError, match="subclass"):
         mob.register_mobility("nothing")(object)

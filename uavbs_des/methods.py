@@ -22,13 +22,13 @@ the entry-point group :data:`ENTRY_POINT_GROUP`; docs/EXTENDING.md ("A new metho
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from uavbs_des.models import baselines as B
 from uavbs_des.models.config import Scenario, ScenarioError
+from uavbs_des.models.registry import Registry
 
 if TYPE_CHECKING:
     from uavbs_des.models.policy import Policy
@@ -116,51 +116,17 @@ class Method:
         return {k: stats[k] for k in self.extra_keys if k in stats}
 
 
-#: Methods by name, in the order they were registered.
-REGISTRY: dict[str, type[Method]] = {}
-_plugins_loaded = False
+def _default_label(name: str, cls: type[Method], old: type[Method] | None) -> None:
+    cls.label = cls.label or name
 
 
-def register_method(name: str, replace: bool = False) -> Callable[[type[Method]], type[Method]]:
-    """Class decorator registering a method under ``name``.
-
-    Args:
-        name: The scenario's ``method``.
-        replace: Allow replacing another class registered under the same name.
-
-    Raises:
-        ValueError: ``name`` is not an identifier, or is taken by another class (and not ``replace``).
-        TypeError: The class is not a subclass of :class:`Method`.
-    """
-
-    def deco(cls: type[Method]) -> type[Method]:
-        if not (isinstance(cls, type) and issubclass(cls, Method)):
-            raise TypeError(f"method {name!r} must be a subclass of uavbs_des.methods.Method")
-        if not name.isidentifier():
-            raise ValueError(f"method name {name!r} must be an identifier")
-        old = REGISTRY.get(name)
-        if old is not None and old is not cls and not replace:
-            raise ValueError(f"method {name!r} is already registered ({old.__module__}.{old.__qualname__})")
-        cls.name = name
-        cls.label = cls.label or name
-        REGISTRY[name] = cls
-        return cls
-
-    return deco
-
-
-def unregister_method(name: str) -> None:
-    """Remove a method (for tests and notebooks)."""
-    REGISTRY.pop(name, None)
-
-
-def _load_plugins() -> None:
-    global _plugins_loaded
-    if not _plugins_loaded:
-        _plugins_loaded = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name not in REGISTRY:
-                register_method(ep.name)(ep.load())
+#: Methods by name.
+REGISTRY: Registry[type[Method]] = Registry("method", Method, ENTRY_POINT_GROUP, _default_label)
+#: Class decorator registering a method under a name, the scenario's ``method``
+#: (:meth:`Registry.register`).
+register_method = REGISTRY.register
+#: Remove a method (for tests and notebooks).
+unregister_method = REGISTRY.unregister
 
 
 def method_of(name: str, source: str = "method") -> Method:
@@ -173,9 +139,7 @@ def method_of(name: str, source: str = "method") -> Method:
     Raises:
         ScenarioError: No method is registered under ``name``.
     """
-    if name not in REGISTRY:
-        _load_plugins()
-    cls = REGISTRY.get(name)
+    cls = REGISTRY.lookup(name)
     if cls is None:
         known = ", ".join(repr(m) for m in REGISTRY)
         raise ScenarioError(source, "method", f"unknown method {name!r}: one of {known}")

@@ -38,13 +38,13 @@ import difflib
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 from typing import Any, ClassVar
 
 import numpy as np
 
 from uavbs_des.models import mobility
 from uavbs_des.models.checks import REQUIRED, Param, SubkeyError, choice, integer, number, numbers, text
+from uavbs_des.models.registry import Registry
 
 #: Entry-point group through which installed packages can provide event types.
 ENTRY_POINT_GROUP = "uavbs_des.models.event_types"
@@ -159,54 +159,19 @@ class Event:
         return f"{self.name} #{self.index}"
 
 
+def _no_timing_params(name: str, cls: type[Event], old: type[Event] | None) -> None:
+    bad = set(cls.params) & (set(TIMING) | {"type"})
+    if bad:
+        raise ValueError(f"event type {name!r}: parameters {sorted(bad)} clash with the timing keys")
+
+
 #: Event types by name.
-REGISTRY: dict[str, type[Event]] = {}
-_plugins_loaded = False
-
-
-def register_event(name: str, replace: bool = False) -> Callable[[type[Event]], type[Event]]:
-    """Class decorator registering an event type under ``name``.
-
-    Args:
-        name: The ``type`` that scenario files use.
-        replace: Allow replacing another class registered under the same name.
-
-    Raises:
-        ValueError: ``name`` is taken by another class (and not ``replace``).
-        TypeError: The class is not a subclass of :class:`Event`.
-    """
-
-    def deco(cls: type[Event]) -> type[Event]:
-        if not (isinstance(cls, type) and issubclass(cls, Event)):
-            raise TypeError(f"event type {name!r} must be a subclass of uavbs_des.models.event_types.Event")
-        if not name.isidentifier():
-            raise ValueError(f"event type name {name!r} must be an identifier")
-        old = REGISTRY.get(name)
-        if old is not None and old is not cls and not replace:
-            raise ValueError(f"event type {name!r} is already registered ({old.__module__}.{old.__qualname__})")
-        bad = set(cls.params) & (set(TIMING) | {"type"})
-        if bad:
-            raise ValueError(f"event type {name!r}: parameters {sorted(bad)} clash with the timing keys")
-        cls.name = name
-        REGISTRY[name] = cls
-        return cls
-
-    return deco
-
-
-def unregister_event(name: str) -> None:
-    """Remove an event type (for tests and notebooks)."""
-    REGISTRY.pop(name, None)
-
-
-def _lookup(name: str) -> type[Event] | None:
-    global _plugins_loaded
-    if name not in REGISTRY and not _plugins_loaded:
-        _plugins_loaded = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name not in REGISTRY:
-                register_event(ep.name)(ep.load())
-    return REGISTRY.get(name)
+REGISTRY: Registry[type[Event]] = Registry("event type", Event, ENTRY_POINT_GROUP, _no_timing_params)
+#: Class decorator registering an event type under a name (:meth:`Registry.register`).
+register_event = REGISTRY.register
+#: Remove an event type (for tests and notebooks).
+unregister_event = REGISTRY.unregister
+_lookup = REGISTRY.lookup
 
 
 # --- validation ---------------------------------------------------------------------------

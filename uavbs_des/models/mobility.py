@@ -28,15 +28,14 @@ docs/EXTENDING.md walks through a new one.
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from importlib.metadata import entry_points
 from typing import Any, ClassVar
 
 import numpy as np
 
 from uavbs_des.models.checks import Param, number
+from uavbs_des.models.registry import Registry
 
 #: Entry-point group through which installed packages can provide mobility models.
 ENTRY_POINT_GROUP = "uavbs_des.models.mobility"
@@ -168,74 +167,30 @@ class MobilityModel:
         raise NotImplementedError
 
 
+def _check_model(name: str, cls: type[MobilityModel], old: type[MobilityModel] | None) -> None:
+    if name == "static":
+        raise ValueError("mobility model name 'static' is taken: it means devices that do not move")
+    for key, spec in cls.params.items():
+        for other in REGISTRY.values():
+            theirs = other.params.get(key)
+            if other is not old and theirs is not None and theirs != spec:
+                raise ValueError(
+                    f"mobility model {name!r}: parameter devices.{key} is declared differently by {other.name!r}"
+                )
+
+
 #: Mobility models by name.
-REGISTRY: dict[str, type[MobilityModel]] = {}
-_plugins_loaded = False
-
-
-def register_mobility(name: str, replace: bool = False) -> Callable[[type[MobilityModel]], type[MobilityModel]]:
-    """Class decorator registering a mobility model under ``name``.
-
-    Args:
-        name: The value of ``devices.mobility`` (and of a ``device_surge``'s ``mobility``).
-        replace: Allow replacing another class registered under the same name.
-
-    Raises:
-        ValueError: ``name`` is taken by another class (and not ``replace``), or a parameter is
-            declared differently by another model.
-        TypeError: The class is not a subclass of :class:`MobilityModel`.
-    """
-
-    def deco(cls: type[MobilityModel]) -> type[MobilityModel]:
-        if not (isinstance(cls, type) and issubclass(cls, MobilityModel)):
-            raise TypeError(f"mobility model {name!r} must be a subclass of uavbs_des.models.mobility.MobilityModel")
-        if not name.isidentifier() or name == "static":
-            raise ValueError(f"mobility model name {name!r} must be an identifier other than 'static'")
-        old = REGISTRY.get(name)
-        if old is not None and old is not cls and not replace:
-            raise ValueError(f"mobility model {name!r} is already registered ({old.__module__}.{old.__qualname__})")
-        for key, spec in cls.params.items():
-            for other in REGISTRY.values():
-                theirs = other.params.get(key)
-                if other is not old and theirs is not None and theirs != spec:
-                    raise ValueError(
-                        f"mobility model {name!r}: parameter devices.{key} is declared differently by {other.name!r}"
-                    )
-        cls.name = name
-        REGISTRY[name] = cls
-        return cls
-
-    return deco
-
-
-def unregister_mobility(name: str) -> None:
-    """Remove a mobility model (for tests and notebooks)."""
-    REGISTRY.pop(name, None)
-
-
-def _load_plugins() -> None:
-    global _plugins_loaded
-    if not _plugins_loaded:
-        _plugins_loaded = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name not in REGISTRY:
-                register_mobility(ep.name)(ep.load())
-
-
-def lookup(name: str) -> type[MobilityModel] | None:
-    """The model registered as ``name`` (installed plugins included), or None."""
-    if name not in REGISTRY:
-        _load_plugins()
-    return REGISTRY.get(name)
-
-
-def model_name(v: Any) -> str:
-    """Checker of ``devices.mobility``: the name of a registered model."""
-    if isinstance(v, str) and lookup(v) is not None:
-        return v
-    near = difflib.get_close_matches(str(v), REGISTRY, n=1)
-    hint = f" (did you mean {near[0]!r}?)" if near else ""
-    raise ValueError(f"one of {', '.join(repr(a) for a in REGISTRY)}{hint}")
+REGISTRY: Registry[type[MobilityModel]] = Registry("mobility model", MobilityModel, ENTRY_POINT_GROUP, _check_model)
+#: Class decorator registering a mobility model under a name, the value of ``devices.mobility``
+#: and of a ``device_surge``'s ``mobility`` (:meth:`Registry.register`; it also refuses a
+#: parameter declared differently by another model).
+register_mobility = REGISTRY.register
+#: Remove a mobility model (for tests and notebooks).
+unregister_mobility = REGISTRY.unregister
+#: The model registered as a name (installed plugins included), or None.
+lookup = REGISTRY.lookup
+#: Checker of ``devices.mobility``: the name of a registered model.
+model_name = REGISTRY.check_name
 
 
 def scenario_keys(names: Iterable[str]) -> dict[str, Param]:
@@ -250,7 +205,7 @@ def scenario_keys(names: Iterable[str]) -> dict[str, Param]:
 
 def key_spec(key: str) -> Param | None:
     """The declaration of scenario key ``key`` if a registered model has it as a parameter."""
-    _load_plugins()
+    REGISTRY.load_plugins()
     prefix, _, leaf = key.partition(".")
     if prefix != "devices":
         return None

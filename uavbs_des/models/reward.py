@@ -12,14 +12,13 @@ through a new one.
 
 from __future__ import annotations
 
-import difflib
-from collections.abc import Callable, Mapping
-from importlib.metadata import entry_points
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
 from uavbs_des.models.policy import Observation
+from uavbs_des.models.registry import Registry
 
 #: Entry-point group through which installed packages can provide rewards.
 ENTRY_POINT_GROUP = "uavbs_des.models.reward"
@@ -116,60 +115,16 @@ class Reward:
 
 
 #: Rewards by name.
-REGISTRY: dict[str, type[Reward]] = {}
-_plugins_loaded = False
-
-
-def register_reward(name: str, replace: bool = False) -> Callable[[type[Reward]], type[Reward]]:
-    """Class decorator registering a reward under ``name``.
-
-    Args:
-        name: The value of ``learning.reward``.
-        replace: Allow replacing another class registered under the same name.
-
-    Raises:
-        ValueError: ``name`` is taken by another class (and not ``replace``).
-        TypeError: The class is not a subclass of :class:`Reward`.
-    """
-
-    def deco(cls: type[Reward]) -> type[Reward]:
-        if not (isinstance(cls, type) and issubclass(cls, Reward)):
-            raise TypeError(f"reward {name!r} must be a subclass of uavbs_des.models.reward.Reward")
-        if not name.isidentifier():
-            raise ValueError(f"reward name {name!r} must be an identifier")
-        old = REGISTRY.get(name)
-        if old is not None and old is not cls and not replace:
-            raise ValueError(f"reward {name!r} is already registered ({old.__module__}.{old.__qualname__})")
-        cls.name = name
-        REGISTRY[name] = cls
-        return cls
-
-    return deco
-
-
-def unregister_reward(name: str) -> None:
-    """Remove a reward (for tests and notebooks)."""
-    REGISTRY.pop(name, None)
-
-
-def lookup(name: str) -> type[Reward] | None:
-    """The reward registered as ``name`` (installed plugins included), or None."""
-    global _plugins_loaded
-    if name not in REGISTRY and not _plugins_loaded:
-        _plugins_loaded = True
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            if ep.name not in REGISTRY:
-                register_reward(ep.name)(ep.load())
-    return REGISTRY.get(name)
-
-
-def reward_name(v: Any) -> str:
-    """Checker of ``learning.reward``: the name of a registered reward."""
-    if isinstance(v, str) and lookup(v) is not None:
-        return v
-    near = difflib.get_close_matches(str(v), REGISTRY, n=1)
-    hint = f" (did you mean {near[0]!r}?)" if near else ""
-    raise ValueError(f"one of {', '.join(repr(a) for a in REGISTRY)}{hint}")
+REGISTRY: Registry[type[Reward]] = Registry("reward", Reward, ENTRY_POINT_GROUP)
+#: Class decorator registering a reward under a name, the value of ``learning.reward``
+#: (:meth:`Registry.register`).
+register_reward = REGISTRY.register
+#: Remove a reward (for tests and notebooks).
+unregister_reward = REGISTRY.unregister
+#: The reward registered as a name (installed plugins included), or None.
+lookup = REGISTRY.lookup
+#: Checker of ``learning.reward``: the name of a registered reward.
+reward_name = REGISTRY.check_name
 
 
 def make_reward(scenario: Any) -> Reward:
