@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -195,3 +196,16 @@ def test_readme_key_table_is_the_generated_one():
     readme = (ROOT / "README.md").read_text()
     block = readme.split("<!-- keys:begin", 1)[1].split("-->", 1)[1].split("<!-- keys:end -->", 1)[0]
     assert block.strip() == schema_markdown().strip()
+
+
+def test_a_reader_that_goes_away_ends_the_listing_quietly():
+    """`uavbs-des scenarios | head -1`: no traceback, no error line, SIGPIPE's status."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first write: the write fails for sure
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "uavbs_des", "scenarios"], stdout=write_end, stderr=subprocess.PIPE, text=True
+        )
+    finally:
+        os.close(write_end)
+    assert (done.returncode, done.stderr) == (141, "")
