@@ -315,6 +315,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def add_scenario_options(p: argparse.ArgumentParser, default: str, what: str = "scenario file") -> None:
+    """Add the scenario options a script takes: ``--scenario``, ``--episodes``,
+    ``--eval-episodes`` and ``--set`` (read back by :func:`scenario_from_options`)."""
+    p.add_argument("--scenario", default=default, help=what)
+    p.add_argument("--episodes", type=int, default=None, help="learning episodes (learning.episodes)")
+    p.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (learning.eval_episodes)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+
+
+def scenario_from_options(args: argparse.Namespace) -> Scenario:
+    """The scenario of :func:`add_scenario_options`' options, loaded and validated.
+
+    Raises:
+        ScenarioError: The file or an override is not a valid scenario (one line, for exit 2).
+    """
+    overrides = list(args.set)
+    if args.episodes is not None:
+        overrides.append(f"learning.episodes={args.episodes}")
+    if args.eval_episodes is not None:
+        overrides.append(f"learning.eval_episodes={args.eval_episodes}")
+    return load_scenario(args.scenario, overrides)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:

@@ -33,7 +33,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from uavbs_des.models.config import ScenarioError, load_scenario
+from uavbs_des.models.config import ScenarioError
 from uavbs_des.models.policy import Observation
 from uavbs_des.models.reward import DQLSIReward, register_reward
 
@@ -60,26 +60,21 @@ class AltitudePenaltyReward(DQLSIReward):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from uavbs_des.cli import add_scenario_options  # the front: only the script needs it
+
     p = argparse.ArgumentParser(description="DQLSI with Eq. 8 against Eq. 8 with an altitude penalty.")
-    p.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario file")
+    add_scenario_options(p, str(DEFAULT_SCENARIO), "scenario file")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--episodes", type=int, default=None, help="learning episodes (learning.episodes)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (learning.eval_episodes)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from uavbs_des.cli import scenario_from_options
     from uavbs_des.run import run, run_episode  # the front: only the script needs it
 
     args = _parser().parse_args(argv)
-    overrides = list(args.set)
-    if args.episodes is not None:
-        overrides.append(f"learning.episodes={args.episodes}")
-    if args.eval_episodes is not None:
-        overrides.append(f"learning.eval_episodes={args.eval_episodes}")
     try:
-        base = load_scenario(args.scenario, overrides)
+        base = scenario_from_options(args)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

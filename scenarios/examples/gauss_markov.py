@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from uavbs_des.models.checks import Param, number
-from uavbs_des.models.config import ScenarioError, load_scenario
+from uavbs_des.models.config import ScenarioError
 from uavbs_des.models.mobility import MobilityModel, register_mobility
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -79,26 +79,21 @@ class GaussMarkov(MobilityModel):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from uavbs_des.cli import add_scenario_options  # the front: only the script needs it
+
     p = argparse.ArgumentParser(description="Gauss-Markov devices against the random walk.")
-    p.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario file (with mobile devices)")
+    add_scenario_options(p, str(DEFAULT_SCENARIO), "scenario file (with mobile devices)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--episodes", type=int, default=None, help="learning episodes (learning.episodes)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes (learning.eval_episodes)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from uavbs_des.cli import scenario_from_options
     from uavbs_des.run import run  # the front: only the script needs it, not the model
 
     args = _parser().parse_args(argv)
-    overrides = list(args.set)
-    if args.episodes is not None:
-        overrides.append(f"learning.episodes={args.episodes}")
-    if args.eval_episodes is not None:
-        overrides.append(f"learning.eval_episodes={args.eval_episodes}")
     try:
-        base = load_scenario(args.scenario, overrides)
+        base = scenario_from_options(args)
         if base["devices.mobile"] == 0:
             raise ScenarioError(args.scenario, "devices.mobile", "must be > 0 to compare mobility models")
     except ScenarioError as e:

@@ -35,8 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from uavbs_des.cli import add_scenario_options, scenario_from_options
 from uavbs_des.env import MISSING, UAVBSParallelEnv, parallel_env
-from uavbs_des.models.config import Scenario, ScenarioError, load_scenario
+from uavbs_des.models.config import Scenario, ScenarioError
 from uavbs_des.models.qlearning import N_ACTIONS, epsilon_at
 from uavbs_des.models.streams import stream
 from uavbs_des.results import csv_text, write_atomic
@@ -204,24 +205,16 @@ def print_learning_curves(rows: list[dict]) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(description="One shared Q table vs DQLSI, trained through the PettingZoo env.")
-    p.add_argument("--scenario", default=str(DEFAULT_SCENARIO), help="scenario TOML (default: paper static)")
+    add_scenario_options(p, str(DEFAULT_SCENARIO), "scenario TOML (default: paper static)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="run seeds (default: 0 1 2)")
-    p.add_argument("--episodes", type=int, help="learning episodes (learning.episodes)")
-    p.add_argument("--eval-episodes", type=int, help="evaluation episodes (learning.eval_episodes)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     p.add_argument("--out", help="folder for curves.csv")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    overrides = list(args.set)
-    if args.episodes is not None:
-        overrides.append(f"learning.episodes={args.episodes}")
-    if args.eval_episodes is not None:
-        overrides.append(f"learning.eval_episodes={args.eval_episodes}")
     try:
-        scenario = load_scenario(args.scenario, overrides)
+        scenario = scenario_from_options(args)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
