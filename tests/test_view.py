@@ -91,7 +91,10 @@ def test_the_page_plays_loaded_policies_as_run_eval_only(tmp_path):
     with open(out / "overall.csv", newline="") as f:
         row = next(csv.DictReader(f))
     typed = {k: (float(v) if k not in ("episode", "phase") else v) for k, v in row.items()}
-    typed |= {k: int(typed[k]) for k in ("deaths", "messages_sent", "messages_delivered", "messages_lost", "bits")}
+    typed |= {
+        k: int(typed[k])
+        for k in ("deaths", "messages_sent", "messages_delivered", "messages_lost", "messages_dropped_queue", "bits")
+    }
     assert format_overall(typed) == shown.numbers
 
 

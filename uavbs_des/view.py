@@ -119,6 +119,7 @@ def format_overall(row: dict[str, Any]) -> dict[str, str]:
         "messages_sent": str(row["messages_sent"]),
         "messages_delivered": str(row["messages_delivered"]),
         "messages_lost": str(row["messages_lost"]),
+        "messages_dropped_queue": str(row["messages_dropped_queue"]),
         "bits": str(row["bits"]),
     }
 
@@ -136,6 +137,7 @@ _LABELS = {
     "messages_sent": "copies sent",
     "messages_delivered": "copies delivered",
     "messages_lost": "copies lost",
+    "messages_dropped_queue": "of them dropped by a full queue",
     "bits": "bits sent",
 }
 #: The numbers the page shows, each in an element with id ``view-KEY``.
