@@ -1,8 +1,9 @@
 """The pure models: numpy only, no SimPy, no actors, nothing of the front.
 
 Physics (:mod:`constants`, :mod:`energy`, :mod:`channel`, :mod:`kernels`), ground devices
-(:mod:`placement`, :mod:`mobility`), learning (:mod:`policy`, :mod:`qlearning`, :mod:`reward`,
-:mod:`goal`), the baselines' searches (:mod:`baselines`), measures (:mod:`metrics`), random
-streams (:mod:`streams`) and the scenario itself (:mod:`checks`, :mod:`config`,
-:mod:`event_types`). tests/test_layering.py holds every module here to that rule.
+(:mod:`placement`, :mod:`mobility` with its registry of models), learning (:mod:`policy`,
+:mod:`qlearning`, :mod:`reward` with its registry of rewards, :mod:`goal`), the baselines'
+searches (:mod:`baselines`), measures (:mod:`metrics`), random streams (:mod:`streams`) and the
+scenario itself (:mod:`checks`, :mod:`config`, :mod:`event_types`). tests/test_layering.py
+holds every module here to that rule.
 """
