@@ -13,7 +13,7 @@ waypoint: legs of their own lengths) a process per device. The devices of a refl
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from functools import partial
 
 import numpy as np
@@ -21,6 +21,7 @@ import simpy
 
 from uavbs_des.models import mobility as mob
 from uavbs_des.models.mobility import MobilityModel
+from uavbs_des.models.streams import StreamFamily
 
 
 class DeviceField:
@@ -54,14 +55,16 @@ class DeviceField:
         self,
         xy: np.ndarray,
         mobility: MobilityModel | None = None,
-        rngs: list[np.random.Generator] | None = None,
+        rngs: Sequence[np.random.Generator] | StreamFamily | None = None,
     ) -> range:
         """Add devices at ``xy`` (m, shape (K, 2)); mobile ones when ``mobility`` is given.
 
         Args:
             xy: Initial positions (m).
             mobility: Mobility model, or None for static devices.
-            rngs: One random stream per new device (required for mobile ones).
+            rngs: One random stream per new device (required for mobile ones): generators, or a
+                :class:`~uavbs_des.models.streams.StreamFamily` (drawn on arrays by the models
+                that can).
 
         Returns:
             The indices of the new devices.

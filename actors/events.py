@@ -26,7 +26,7 @@ from actors.uav import AgentRecord
 from uavbs_des.models.event_types import Event
 from uavbs_des.models.params import Params
 from uavbs_des.models.policy import Policy
-from uavbs_des.models.streams import stream
+from uavbs_des.models.streams import StreamFamily, stream
 
 #: Columns of an event log row.
 EVENT_COLUMNS = ("episode", "phase", "time_s", "event", "type", "target", "effect")
@@ -141,8 +141,11 @@ class EventWorld:
 
     def stream(self, *key: int | str) -> np.random.Generator:
         """A stream of this firing's own, further keyed by ``key``."""
-        w, ev = self.world, self.event
-        return stream(w.seed, "event", ev.index, w.episode, "fire", self.firing, *key)
+        return stream(self.world.seed, *self._key(*key))
+
+    def _key(self, *key: int | str) -> tuple[int | str, ...]:
+        w = self.world
+        return ("event", self.event.index, w.episode, "fire", self.firing, *key)
 
     # --- what it may do --------------------------------------------------------------------
 
@@ -195,7 +198,7 @@ class EventWorld:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         if mobility is None:
             return self.world.devices.add(xy)
-        rngs = [self.stream("device", i) for i in range(len(xy))]
+        rngs = StreamFamily(self.world.seed, self._key("device"), range(len(xy)))
         return self.world.devices.add(xy, self.world.params.mobility_model(mobility), rngs)
 
     def join_uav(self, j: int, position_m, battery_j: float) -> bool:

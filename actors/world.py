@@ -26,7 +26,7 @@ from uavbs_des.models.event_types import make_events
 from uavbs_des.models.params import Params, initial_devices, start_positions
 from uavbs_des.models.policy import Policy
 from uavbs_des.models.reward import Reward
-from uavbs_des.models.streams import stream, streams
+from uavbs_des.models.streams import StreamFamily, stream
 
 
 class World:
@@ -123,7 +123,7 @@ class World:
         static_xy, mobile_xy = initial_devices(p, seed, episode)
         self.devices.add(static_xy)
         if len(mobile_xy):
-            rngs = streams(seed, ("device",), range(len(mobile_xy)), ("mobility", episode))
+            rngs = StreamFamily(seed, ("device",), range(len(mobile_xy)), ("mobility", episode))
             self.devices.add(mobile_xy, p.mobility_model(), rngs)
 
         self.channel = BroadcastChannel(self, p.broadcast, stream(seed, "channel", episode), trace_messages)

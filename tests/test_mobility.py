@@ -424,6 +424,20 @@ def test_the_field_drives_random_walk_as_one_process_per_batch():
         assert vel.tolist() == [list(mob.random_walk_velocity(r, 1.0, 5.0)) for r in again]
 
 
+def test_random_walk_draws_a_stream_family_on_arrays_with_the_same_numbers():
+    from uavbs_des.models.streams import StreamFamily, stream
+
+    env = simpy.Environment()
+    field = RecordingField(env, 1000.0, 1000.0)
+    model = mob.make_mobility(defaults().with_overrides({"devices.leg_s": 7.0}))
+    field.add(np.full((40, 2), 500.0), model, StreamFamily(3, ("device",), range(40), ("mobility", 2)))
+    env.run(until=20.0)
+    again = [stream(3, "device", i, "mobility", 2) for i in range(40)]
+    assert len(field.record) == 3
+    for _, _, vel, _ in field.record:
+        assert vel.tolist() == [list(mob.random_walk_velocity(r, 1.0, 5.0)) for r in again]
+
+
 def test_registration_rules():
     class Still(mob.MobilityModel):
         def device_legs(self, rng, where):

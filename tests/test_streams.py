@@ -93,9 +93,32 @@ def test_negative_key_raises():
         stream(0, "uav", -1)
 
 
-def test_streams_of_a_family_are_the_single_streams():
-    from uavbs_des.models.streams import streams
+@pytest.mark.parametrize(
+    ("seed", "head", "indices", "tail"),
+    [
+        (7, ("device",), [0, 5, 2**32 - 1], ("mobility", 3)),
+        (0, ("device",), range(300), ("mobility", 0)),
+        (2**40 + 5, ("event", 1, 2, "fire", 0, "device"), [3, 9], ()),  # a seed of two words
+        (123456789012345678901234567890, (), [1], ("x",)),  # three words, no head
+    ],
+)
+def test_a_family_is_its_single_streams_bit_for_bit(seed, head, indices, tail):
+    from uavbs_des.models.streams import StreamFamily
 
-    family = streams(7, ("device",), [0, 5, 2**32 - 1], ("mobility", 3))
-    single = [stream(7, "device", i, "mobility", 3) for i in (0, 5, 2**32 - 1)]
-    assert [g.random(4).tolist() for g in family] == [g.random(4).tolist() for g in single]
+    family = StreamFamily(seed, head, indices, tail)
+    single = [stream(seed, *head, i, *tail) for i in indices]
+    assert len(family) == len(single)
+    for n in (2, 1, 5):  # successive draws go on along each stream
+        np.testing.assert_array_equal(family.random(n), np.array([g.random(n) for g in single]))
+    # As generator objects, at the streams' positions, and drawn through from then on.
+    gens = list(family)
+    assert [g.random(3).tolist() for g in gens] == [g.random(3).tolist() for g in single]
+    assert [g.integers(1000, size=4).tolist() for g in gens] == [g.integers(1000, size=4).tolist() for g in single]
+    np.testing.assert_array_equal(family.random(2), np.array([g.random(2) for g in single]))
+    assert family[0] is gens[0]
+
+
+def test_an_empty_family_draws_nothing():
+    from uavbs_des.models.streams import StreamFamily
+
+    assert StreamFamily(0, ("device",), []).random(2).shape == (0, 2)

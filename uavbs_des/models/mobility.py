@@ -36,6 +36,7 @@ import numpy as np
 
 from uavbs_des.models.checks import Param, number
 from uavbs_des.models.registry import Registry
+from uavbs_des.models.streams import StreamFamily
 
 #: Entry-point group through which installed packages can provide mobility models.
 ENTRY_POINT_GROUP = "uavbs_des.models.mobility"
@@ -67,6 +68,20 @@ def random_walk_velocity(rng: np.random.Generator, speed_min_mps: float, speed_m
     speed = speed_min_mps + (speed_max_mps - speed_min_mps) * u_speed
     theta = 2.0 * math.pi * u_theta
     return (speed * math.cos(theta), speed * math.sin(theta))
+
+
+def random_walk_velocities(
+    rngs: Sequence[np.random.Generator] | StreamFamily, speed_min_mps: float, speed_max_mps: float
+) -> np.ndarray:
+    """:func:`random_walk_velocity` of every stream of ``rngs``, shape (K, 2) in m/s: the same
+    numbers, drawn on arrays from a :class:`~uavbs_des.models.streams.StreamFamily`."""
+    family = isinstance(rngs, StreamFamily)
+    u = rngs.random(2) if family else np.reshape([rng.random(2) for rng in rngs], (-1, 2))
+    speed = speed_min_mps + (speed_max_mps - speed_min_mps) * u[:, 0]
+    theta = (2.0 * math.pi * u[:, 1]).tolist()
+    # math's cos and sin, as random_walk_velocity: numpy's may differ in the last bit on some CPUs.
+    trig = np.array([[math.cos(t), math.sin(t)] for t in theta]).reshape(-1, 2)
+    return speed[:, None] * trig
 
 
 def random_waypoint_leg(
@@ -146,7 +161,9 @@ class MobilityModel:
         """The legs of a batch of devices (grouped models).
 
         Args:
-            rngs: One random stream per device of the batch.
+            rngs: One random stream per device of the batch: a sequence of generators (a
+                :class:`~uavbs_des.models.streams.StreamFamily` is one, and can also draw all
+                its streams at once on arrays, as the random walk does).
             where: Positions (m, shape (K, 2)) of the batch now.
 
         Yields:
@@ -262,8 +279,7 @@ class RandomWalk(MobilityModel):
 
     def group_legs(self, rngs, where):
         while True:
-            vel = [random_walk_velocity(rng, self.speed_min_mps, self.speed_max_mps) for rng in rngs]
-            yield where(), vel, self.leg_s
+            yield where(), random_walk_velocities(rngs, self.speed_min_mps, self.speed_max_mps), self.leg_s
 
 
 @register_mobility("random_waypoint")

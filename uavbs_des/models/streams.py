@@ -4,6 +4,9 @@ Every actor asks for its stream by a key such as ``("uav", 2, "policy")`` or
 ``("device", 17, "mobility", episode)``. The key is hashed to integers that become the
 ``spawn_key`` of a :class:`numpy.random.SeedSequence`, so a stream depends only on (seed, key):
 adding an actor does not shift the others, and worker processes give the same numbers.
+
+:class:`StreamFamily` is the streams of many indices under one key (a stream per device): the
+same numbers, seeded and drawn on arrays instead of a generator object each.
 """
 
 from __future__ import annotations
@@ -37,15 +40,187 @@ def stream(seed: int, *key: int | str) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(seed_sequence(seed, *key)))
 
 
-def streams(
-    seed: int, head: tuple[int | str, ...], indices, tail: tuple[int | str, ...] = ()
-) -> list[np.random.Generator]:
-    """``[stream(seed, *head, i, *tail) for i in indices]``, the same generators, made faster by
-    hashing the fixed key parts once (episode setup makes one per mobile device)."""
-    pre = tuple(w for k in head for w in _key_words(k))
-    post = tuple(w for k in tail for w in _key_words(k))
-    out = []
-    for i in indices:
-        words = (*pre, *_key_words(i), *post)
-        out.append(np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy=seed, spawn_key=words))))
+# --- a family of streams, seeded and drawn on arrays ------------------------------------------
+#
+# numpy's SeedSequence (pool of 4 words) and PCG64 (XSL-RR 128/64), written out on arrays of
+# streams so that a family of thousands of streams is seeded and drawn by a few numpy calls
+# instead of a generator object each; the constants and steps are numpy's
+# (numpy/random/bit_generator.pyx, numpy/random/src/pcg64/pcg64.h), and the tests compare
+# every word with numpy's own objects.
+
+_POOL = 4
+_INIT_A, _MULT_A = 0x43B0D7E5, 0x931E8875
+_INIT_B, _MULT_B = 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R = 0xCA01F9DD, 0x4973F715
+_M32 = 0xFFFFFFFF
+_PCG_MULT = 0x2360ED051FC65DA44385DF649FCCF645
+_PCG_MULT_LIMBS = tuple((_PCG_MULT >> (32 * k)) & _M32 for k in range(4))
+_U32 = np.uint32
+_TWO_M53 = 1.0 / 9007199254740992.0  # numpy's next_double: (next64 >> 11) * 2^-53
+
+
+def _int_words(n: int) -> list[int]:
+    """numpy's coercion of a non-negative int to 32-bit words (least significant first)."""
+    if n < 0:
+        raise ValueError(f"seed must be non-negative, got {n}")
+    words = [n & _M32]
+    n >>= 32
+    while n:
+        words.append(n & _M32)
+        n >>= 32
+    return words
+
+
+def _hashmix(value: np.ndarray, const: list[int]) -> np.ndarray:
+    value = value ^ _U32(const[0])
+    const[0] = (const[0] * _MULT_A) & _M32
+    value = value * _U32(const[0])
+    return value ^ (value >> _U32(16))
+
+
+def _mix(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    r = _U32(_MIX_L) * x - _U32(_MIX_R) * y
+    return r ^ (r >> _U32(16))
+
+
+def _pool(entropy: list[np.ndarray]) -> list[np.ndarray]:
+    """SeedSequence.mix_entropy of the word columns ``entropy`` (each a (K,) uint32 array)."""
+    const = [_INIT_A]
+    zero = np.zeros_like(entropy[0])
+    mixer = [_hashmix(entropy[i] if i < len(entropy) else zero, const) for i in range(_POOL)]
+    for src in range(_POOL):
+        for dst in range(_POOL):
+            if src != dst:
+                mixer[dst] = _mix(mixer[dst], _hashmix(mixer[src], const))
+    for src in range(_POOL, len(entropy)):
+        for dst in range(_POOL):
+            mixer[dst] = _mix(mixer[dst], _hashmix(entropy[src], const))
+    return mixer
+
+
+def _state_words(pool: list[np.ndarray], n_words: int) -> list[np.ndarray]:
+    """SeedSequence.generate_state(n_words, uint32) of every pool: (K,) uint64 columns."""
+    const, out = _INIT_B, []
+    for i in range(n_words):
+        v = pool[i % _POOL] ^ _U32(const)
+        const = (const * _MULT_B) & _M32
+        v = v * _U32(const)
+        out.append((v ^ (v >> _U32(16))).astype(np.uint64))
     return out
+
+
+def _limbs(hi64: np.ndarray, lo64: np.ndarray) -> list[np.ndarray]:
+    """A 128-bit number (hi64, lo64) as four 32-bit limbs in uint64, least significant first."""
+    m = np.uint64(_M32)
+    s = np.uint64(32)
+    return [lo64 & m, lo64 >> s, hi64 & m, hi64 >> s]
+
+
+def _carry(acc: list[np.ndarray]) -> list[np.ndarray]:
+    """Normalise limb sums (each < 2^64) to 32-bit limbs, modulo 2^128."""
+    m, s = np.uint64(_M32), np.uint64(32)
+    out, carry = [], np.uint64(0)
+    for a in acc:
+        a = a + carry
+        out.append(a & m)
+        carry = a >> s
+    return out
+
+
+def _step(state: list[np.ndarray], inc: list[np.ndarray]) -> list[np.ndarray]:
+    """One PCG64 step on limbs: state * MULT + inc modulo 2^128."""
+    m, s = np.uint64(_M32), np.uint64(32)
+    acc = [inc[k].copy() for k in range(4)]
+    for i in range(4):
+        for j in range(4 - i):
+            p = state[i] * np.uint64(_PCG_MULT_LIMBS[j])  # < 2^64: both factors < 2^32
+            acc[i + j] += p & m
+            if i + j + 1 < 4:
+                acc[i + j + 1] += p >> s
+    return _carry(acc)  # each sum < 9 * 2^32, so no limb sum overflows
+
+
+def _output(state: list[np.ndarray]) -> np.ndarray:
+    """PCG64's XSL-RR output of states (limbs): rotr64(hi ^ lo, state >> 122)."""
+    s = np.uint64(32)
+    hi = state[2] | (state[3] << s)
+    lo = state[0] | (state[1] << s)
+    x = hi ^ lo
+    rot = state[3] >> np.uint64(26)
+    return (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
+
+
+class StreamFamily:
+    """The streams ``stream(seed, *head, i, *tail)`` of many indices ``i``, seeded and drawn
+    together on arrays: ``family.random(k)[r]`` is ``stream(seed, *head, indices[r],
+    *tail).random(k)``, bit for bit, and successive calls go on along each stream.
+
+    It is also a sequence of :class:`numpy.random.Generator` (``family[r]``, iteration), for
+    code that needs the generator objects: they are made when first asked for, at the streams'
+    current positions, and from then on the family draws through them.
+
+    Args:
+        seed: The run seed.
+        head: The key parts before the index.
+        indices: The indices (ints in [0, 2**32)).
+        tail: The key parts after the index.
+    """
+
+    def __init__(self, seed: int, head: tuple[int | str, ...], indices, tail: tuple[int | str, ...] = ()) -> None:
+        self.seed, self.head, self.tail = seed, head, tail
+        self.indices = [int(_key_words(i)[1]) for i in indices]
+        k = len(self.indices)
+        col = lambda w: np.full(k, w, dtype=_U32)  # noqa: E731  (a word shared by every stream)
+        run = _int_words(seed)
+        run += [0] * max(0, _POOL - len(run))  # numpy pads the run entropy when there is a spawn key
+        words = [col(w) for w in run]
+        words += [col(w) for part in head for w in _key_words(part)]
+        words += [col(_INT), np.array(self.indices, dtype=_U32)]
+        words += [col(w) for part in tail for w in _key_words(part)]
+        sw = _state_words(_pool(words), 8)
+        s = np.uint64(32)
+        v = [sw[2 * i] | (sw[2 * i + 1] << s) for i in range(4)]  # generate_state(4, uint64)
+        # pcg64_set_seed: initstate = (v0, v1), initseq = (v2, v3) as (high, low) words.
+        seq = _limbs(v[2], v[3])
+        one = np.uint64(1)
+        self._inc = _carry([(seq[0] << one) | one] + [seq[j] << one for j in (1, 2, 3)])  # (initseq << 1) | 1
+        zero = [np.zeros(k, dtype=np.uint64) for _ in range(4)]
+        state = _step(zero, self._inc)
+        init = _limbs(v[0], v[1])
+        state = _carry([state[j] + init[j] for j in range(4)])
+        self._state = _step(state, self._inc)
+        self._generators: list[np.random.Generator] | None = None
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def random(self, n: int) -> np.ndarray:
+        """The next ``n`` uniform doubles in [0, 1) of every stream, shape (len, n)."""
+        if self._generators is not None:
+            return np.array([g.random(n) for g in self._generators]).reshape(len(self), n)
+        out = np.empty((len(self), n))
+        for c in range(n):
+            self._state = _step(self._state, self._inc)
+            out[:, c] = (_output(self._state) >> np.uint64(11)).astype(np.float64) * _TWO_M53
+        return out
+
+    def generators(self) -> list[np.random.Generator]:
+        """The streams as generator objects, at their current positions (made once)."""
+        if self._generators is None:
+            gens = []
+            for r in range(len(self)):
+                state = sum(int(self._state[k][r]) << (32 * k) for k in range(4))
+                incr = sum(int(self._inc[k][r]) << (32 * k) for k in range(4))
+                bg = np.random.PCG64()
+                # Only doubles were drawn on arrays, so no spare 32-bit half is buffered.
+                fresh = {"state": {"state": state, "inc": incr}, "has_uint32": 0, "uinteger": 0}
+                bg.state = {"bit_generator": "PCG64", **fresh}
+                gens.append(np.random.Generator(bg))
+            self._generators = gens
+        return self._generators
+
+    def __getitem__(self, r: int) -> np.random.Generator:
+        return self.generators()[r]
+
+    def __iter__(self):
+        return iter(self.generators())
