@@ -32,7 +32,7 @@ from actors.broadcast import Inbox
 from actors.ports import UAVWorld
 from actors.timing import Late
 from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
-from uavbs_des.models.reward import flying_scores
+from uavbs_des.models.reward import flying_total
 from uavbs_des.models.sensing import received_distances, sensed_distances
 from uavbs_des.models.streams import stream
 
@@ -235,7 +235,7 @@ class UAV:
             neighbour_ages_s=ages[others],
             energy_used_j=self.record.energy_j,
             battery_j=self.battery.level_j,
-            local_total=float(score) + float(np.nansum(flying_scores(dist, held))),
+            local_total=float(score) + flying_total(dist, held),
         )
 
     def _fly(self, action: int):

@@ -164,3 +164,17 @@ def test_the_altitude_reward_is_eq_8_minus_the_height_in_the_band(altitude):
         assert len(set(heights)) > 2  # the band is crossed
         expected = np.array(plain.rewards) - 0.5 * (heights - 200.0) / 200.0
         np.testing.assert_allclose(penalised.rewards, expected, rtol=0, atol=1e-12)
+
+
+def test_flying_total_is_the_nansum_of_the_flying_scores():
+    from uavbs_des.models.reward import flying_scores, flying_total
+
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 3, 9, 199):  # below and above numpy's blocks of 8 in its pairwise sums
+        scores = rng.integers(0, 151, n).astype(float)
+        dist = rng.uniform(0.0, 900.0, n)
+        scores[rng.random(n) < 0.3] = np.nan  # never heard from
+        dist[rng.random(n) < 0.3] = np.nan  # sensed to have left
+        total = flying_total(dist, scores)
+        assert total == float(np.nansum(flying_scores(dist, scores)))
+        assert isinstance(total, float)

@@ -59,6 +59,13 @@ def flying_scores(distances_m: np.ndarray, scores: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(distances_m), np.nan, scores)
 
 
+def flying_total(distances_m: np.ndarray, scores: np.ndarray) -> float:
+    """The sum of the neighbour scores held that still count (:func:`flying_scores`, NaNs
+    skipped): ``np.nansum(flying_scores(...))``, the same value for scores that are counts
+    (whole numbers add exactly in any order), at a third of its cost."""
+    return float(scores[(distances_m == distances_m) & (scores == scores)].sum())
+
+
 def comparable_local_totals(prev: Observation, now: Observation) -> tuple[float, float]:
     """(C^o_t, C^o_{t-1}) over the neighbours whose scores the agent holds at both instants.
 
