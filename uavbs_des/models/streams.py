@@ -150,6 +150,12 @@ def _output(state: list[np.ndarray]) -> np.ndarray:
     return (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
 
 
+def _as_ints(limbs: list[np.ndarray]) -> list[int]:
+    """128-bit numbers from their four 32-bit limbs (least significant first), as Python ints."""
+    a, b, c, d = (x.tolist() for x in limbs)
+    return [w | x << 32 | y << 64 | z << 96 for w, x, y, z in zip(a, b, c, d, strict=True)]
+
+
 class StreamFamily:
     """The streams ``stream(seed, *head, i, *tail)`` of many indices ``i``, seeded and drawn
     together on arrays: ``family.random(k)[r]`` is ``stream(seed, *head, indices[r],
@@ -208,10 +214,12 @@ class StreamFamily:
         """The streams as generator objects, at their current positions (made once)."""
         if self._generators is None:
             gens = []
-            for r in range(len(self)):
-                state = sum(int(self._state[k][r]) << (32 * k) for k in range(4))
-                incr = sum(int(self._inc[k][r]) << (32 * k) for k in range(4))
-                bg = np.random.PCG64()
+            # Any seed: the state is overwritten. A SeedSequence made once seeds faster than none
+            # (which reads the OS's entropy) or an int (hashed each time).
+            placeholder = np.random.SeedSequence(0)
+            states, incs = (_as_ints(limbs) for limbs in (self._state, self._inc))
+            for state, incr in zip(states, incs, strict=True):
+                bg = np.random.PCG64(placeholder)
                 # Only doubles were drawn on arrays, so no spare 32-bit half is buffered.
                 fresh = {"state": {"state": state, "inc": incr}, "has_uint32": 0, "uinteger": 0}
                 bg.state = {"bit_generator": "PCG64", **fresh}
