@@ -97,6 +97,9 @@ def test_benchmarks_run(tmp_path: Path):
     proc = run_script(str(ROOT / "benchmarks/bench_learning_run.py"), "--uavs", "4", "--devices", "200",
                       "--episodes", "2", "--steps", "3", cwd=tmp_path)  # fmt: skip
     assert "| 1 | 12 |" in proc.stdout, proc.stdout  # episode 1: 4 agents x 3 steps
+    proc = run_script(str(ROOT / "benchmarks/bench_runs.py"), "--methods", "dqlsi", "--scenarios", "paper/static",
+                      "--seeds", "1", "--episodes", "1", "--baseline-tree", str(ROOT), cwd=tmp_path)  # fmt: skip
+    assert "| dqlsi | paper/static |" in proc.stdout and "all: " in proc.stdout, proc.stdout
     gif = tmp_path / "a.gif"
     run_script(str(ROOT / "benchmarks/bench_animate.py"), "--frames", "20", "--out", str(gif), cwd=tmp_path)
     assert gif.stat().st_size > 1000
