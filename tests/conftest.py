@@ -52,6 +52,27 @@ def scenario(base: Mapping[str, Any] | None = None, /, **overrides: Any) -> Scen
     return defaults().with_overrides({**(base or {}), **overrides})
 
 
+def observation(
+    *, score: int = 0, scores=(np.nan,), distances=(100.0,), step: int = 0, h_m: float = 200.0, **fields: Any
+) -> Observation:
+    """An observation of agent 0 at (100, 100, h_m) with its neighbours' ``scores`` and
+    ``distances`` (m); any other field by name (``local_total=3.0``, ``time_s=...``)."""
+    values: dict[str, Any] = {
+        "agent": 0,
+        "time_s": 0.0,
+        "step": step,
+        "position_m": np.array([100.0, 100.0, h_m]),
+        "neighbour_distances_m": np.array(distances, float),
+        "score": score,
+        "neighbour_scores": np.array(scores, float),
+        "neighbour_ages_s": np.zeros(len(scores)),
+        "energy_used_j": 0.0,
+        "battery_j": 1.0,
+        "local_total": 0.0,
+    }
+    return Observation(**(values | fields))
+
+
 class Scripted:
     """A policy that cycles through fixed actions (by the observation's step) and records what
     it is given.

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import scenario
+from conftest import observation, scenario
 
 from actors.world import World
 from uavbs_des.models.config import defaults
@@ -24,18 +24,8 @@ P_MOVE = float(propulsion_power(20.0))
 
 
 def obs(local_total: float = 0.0, score: int = 0, scores=(np.nan,), distances=(100.0,), step: int = 0) -> Observation:
-    return Observation(
-        agent=0,
-        time_s=float(step),
-        step=step,
-        position_m=np.array([100.0, 100.0, 200.0]),
-        neighbour_distances_m=np.array(distances, float),
-        score=score,
-        neighbour_scores=np.array(scores, float),
-        neighbour_ages_s=np.zeros(len(scores)),
-        energy_used_j=0.0,
-        battery_j=1.0,
-        local_total=local_total,
+    return observation(
+        score=score, scores=scores, distances=distances, step=step, time_s=float(step), local_total=local_total
     )
 
 

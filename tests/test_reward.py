@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from conftest import Scripted, load_example, scenario
+from conftest import observation as build_observation
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -87,19 +88,7 @@ SMALL = {
 
 
 def observation(score: int, scores, distances=(100.0, 100.0), h_m: float = 200.0) -> Observation:
-    return Observation(
-        agent=0,
-        time_s=0.0,
-        step=0,
-        position_m=np.array([100.0, 100.0, h_m]),
-        neighbour_distances_m=np.array(distances, float),
-        score=score,
-        neighbour_scores=np.array(scores, float),
-        neighbour_ages_s=np.zeros(len(scores)),
-        energy_used_j=0.0,
-        battery_j=1.0,
-        local_total=0.0,
-    )
+    return build_observation(score=score, scores=scores, distances=distances, h_m=h_m)
 
 
 def test_the_default_strategy_is_eq_8_over_the_neighbours_held_at_both_instants():
