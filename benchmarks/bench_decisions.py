@@ -3,7 +3,8 @@ beside a plain synchronous loop, at the paper's size and at swarm sizes.
 
     python benchmarks/bench_decisions.py [--case paper|50x10k|200x100k|1000x1M]
                                          [--episodes E] [--steps S] [--repeat K]
-                                         [--plain | --no-plain] [--baseline-tree DIR]
+                                         [--plain | --no-plain] [--tight] [--shared]
+                                         [--baseline-tree DIR]
                                          [--uavs N] [--devices M]
 
 Cases (each one command that prints a table):
@@ -29,6 +30,13 @@ the monitor's samples, episode setup included). The ``plain`` reference is a syn
 loop doing the same work per step -- the same models (association, Zeng power, DQLSI policy,
 Eq. 8 reward, the network samples), devices moved vectorised every step, every agent's score
 shared instantly -- but no SimPy, no channel, no batteries that die mid-step.
+
+``--tight`` adds the plain loop's work written as tight as we could (scalar Python for the
+UAVs, the same calls of the shared models): what a loop with no event machinery costs.
+``--shared`` runs each variant once more with its calls of the shared models timed (the
+policies' ``act`` and ``learn``, the association, the network samples' functions) and prints
+them per decision, with the most a loop that makes the same calls at no cost of its own could
+reach against the plain loop: the plain loop's time per decision over the variant's shared time.
 
 ``--baseline-tree DIR`` adds the same variants run from another checkout (e.g. the commit
 before the speed-ups, ``git archive 28f14b7 | tar -x -C DIR``), interleaved with this one,
@@ -241,15 +249,166 @@ def _obs(j, step, xyz, alive, scores):
     )
 
 
+def tight_loop(scenario) -> dict:
+    """The plain loop's work, written as tight as we could: the same models' calls (policies,
+    association every step, network samples), scalar Python for the UAVs, numpy for the
+    devices; what a synchronous loop with no event machinery at all costs."""
+    import numpy as np
+
+    from uavbs_des.models.channel import area_covered_km2, associate, connection_scores, coverage_grid
+    from uavbs_des.models.energy import propulsion_power
+    from uavbs_des.models.metrics import connected_fraction, jain_fairness
+    from uavbs_des.models.params import initial_devices, start_positions
+    from uavbs_des.models.policy import ACTION_UNIT, Observation
+    from uavbs_des.models.reward import dqlsi_reward
+    from uavbs_des.models.streams import stream
+    from uavbs_des.run import make_policies
+
+    s, seed = scenario, scenario["seed"]
+    radio, rotor = s.params.radio, s.params.energy
+    p_move, p_hover = float(propulsion_power(s["uavs.speed_mps"], rotor)), float(propulsion_power(0.0, rotor))
+    n = s["uavs.count"]
+    lower = [0.0, 0.0, s["uavs.altitude_min_m"]]
+    upper = [s["area.width_m"], s["area.height_m"], s["uavs.altitude_max_m"]]
+    size = np.array(upper[:2])
+    step_h, step_v, speed = s["uavs.step_m"], s["uavs.vertical_step_m"], s["uavs.speed_mps"]
+    period, leg = s["uavs.decision_period_s"], int(s["devices.leg_s"])
+    static_xy, mobile_xy = initial_devices(s.params, seed)
+    policies = make_policies(s, seed)
+    grid, cell_km2 = coverage_grid(s["area.width_m"], s["area.height_m"], s["metrics.area_cell_m"])
+    sample_every = max(1, round(s["metrics.sample_period_s"] / s["uavs.decision_period_s"]))
+    units = ACTION_UNIT.tolist()
+    others = [[k for k in range(n) if k != j] for j in range(n)]
+    no_ages = np.zeros(n - 1)
+
+    def observe(j, step, xyz, alive, scores):
+        (x, y, h), dist, held, total = xyz[j], [], [], float(scores[j])
+        for k in others[j]:
+            if alive[k]:
+                xk, yk, hk = xyz[k]
+                dist.append(math.sqrt((xk - x) ** 2 + (yk - y) ** 2 + (hk - h) ** 2))
+                held.append(float(scores[k]))
+                total += scores[k]
+            else:
+                dist.append(math.nan)
+                held.append(math.nan)
+        return Observation(
+            j, float(step), step, np.array(xyz[j]), np.array(dist), scores[j], np.array(held), no_ages, 0.0, 0.0, total
+        )
+
+    decisions = 0
+    n_static = len(static_xy)
+    for ep in range(s["learning.episodes"] + s["learning.eval_episodes"]):
+        rng = stream(seed, "plain", ep)
+        for p in policies:
+            p.begin_episode(ep, ep < s["learning.episodes"])
+        xyz = start_positions(s.params).tolist()
+        mob, vel = mobile_xy.copy(), np.zeros_like(mobile_xy)
+        battery, alive, prev_e = [s["uavs.battery_j"]] * n, [True] * n, [0.0] * n
+        devices = np.concatenate([static_xy, mob])
+        scores = connection_scores(associate(devices, np.array(xyz), radio), n).tolist()
+        obs = [observe(j, 0, xyz, alive, scores) for j in range(n)]
+        for step in range(s["learning.max_steps"]):
+            live = [j for j in range(n) if alive[j]]
+            if not live:
+                break
+            actions = {j: policies[j].act(obs[j]) for j in live}
+            energy = [0.0] * n
+            for j, a in actions.items():
+                unit, here = units[a], xyz[j]
+                d = step_v if unit[2] else step_h
+                target = [min(max(here[i] + unit[i] * d, lower[i]), upper[i]) for i in range(3)]
+                t_fly = math.dist(target, here) / speed
+                energy[j] = p_move * t_fly + p_hover * (period - t_fly)
+                xyz[j] = target
+                battery[j] -= energy[j]
+                alive[j] = battery[j] > 0
+            if step % leg == 0:
+                v = rng.uniform(s["devices.speed_min_mps"], s["devices.speed_max_mps"], len(mob))
+                theta = rng.uniform(0, 2 * np.pi, len(mob))
+                vel = np.column_stack([v * np.cos(theta), v * np.sin(theta)])
+            mob += vel
+            out = (mob < 0) | (mob > size)
+            vel[out] = -vel[out]
+            np.clip(mob, 0, size, out=mob)
+            devices[n_static:] = mob
+            live = [j for j in range(n) if alive[j]]
+            live_xyz = np.array([xyz[j] for j in live]).reshape(-1, 3)
+            serving = associate(devices, live_xyz, radio)
+            counts = connection_scores(serving, len(live)).tolist()
+            full = [0] * n
+            for i, j in enumerate(live):
+                full[j] = counts[i]
+            if step % sample_every == 0:  # the network sample
+                (
+                    connected_fraction(serving),
+                    jain_fairness(np.array(counts)),
+                    area_covered_km2(grid, cell_km2, live_xyz, radio),
+                )
+            for j in live:
+                nxt = observe(j, step + 1, xyz, alive, full)
+                r = dqlsi_reward(
+                    full[j], obs[j].score, nxt.local_total, obs[j].local_total, energy[j], prev_e[j] or energy[j]
+                )
+                policies[j].learn(obs[j], actions[j], r, nxt)
+                obs[j] = nxt
+                decisions += 1
+            prev_e = energy
+    return {"decisions": decisions, "events": 0, "q_states": sum(len(p.q) for p in policies), "setup_cpu_s": 0.0}
+
+
+#: The shared models' calls every variant makes for the same work: (module, class or None, name).
+SHARED_CALLS = (
+    ("uavbs_des.models.qlearning", "DQLSIPolicy", "act"),
+    ("uavbs_des.models.qlearning", "DQLSIPolicy", "learn"),
+    ("uavbs_des.models.channel", None, "associate"),
+    ("uavbs_des.models.channel", None, "area_covered_km2"),
+    ("uavbs_des.models.metrics", None, "connected_fraction"),
+    ("uavbs_des.models.metrics", None, "jain_fairness"),
+)
+
+
+def instrument() -> dict[str, float]:
+    """Time every call of :data:`SHARED_CALLS` (wall seconds, by name), wherever it was imported."""
+    import importlib
+
+    spent: dict[str, float] = {}
+
+    def timed(label, f):
+        def g(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - t
+
+        return g
+
+    for module, cls, name in SHARED_CALLS:
+        owner = importlib.import_module(module)
+        owner = getattr(owner, cls) if cls else owner
+        f = getattr(owner, name)
+        g = timed(f"{cls}.{name}" if cls else name, f)
+        setattr(owner, name, g)
+        if cls is None:  # also where it was imported by name (actors/world.py, the monitor)
+            for m in list(sys.modules.values()):
+                if getattr(m, name, None) is f:
+                    setattr(m, name, g)
+    return spent
+
+
 def child(spec: dict) -> dict:
     """One timing in this process (its tree is first on sys.path)."""
     scenario = _load(spec["overrides"])
     import actors.world  # noqa: F401  (imports are not timed)
     import uavbs_des.run  # noqa: F401
 
-    fn = des if spec["variant"] == "des" else plain_loop
+    fn = {"des": des, "plain": plain_loop, "tight": tight_loop}[spec["variant"]]
+    spent = instrument() if spec.get("shared") else None
     wall, cpu = time.perf_counter(), time.process_time()
     out = fn(scenario)
+    if spent is not None:
+        out["shared_s"] = spent
     out["wall_s"] = time.perf_counter() - wall
     out["cpu_s"] = time.process_time() - cpu
     out["max_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -259,9 +418,9 @@ def child(spec: dict) -> dict:
 # --- the parent: interleaved timings and the table -----------------------------------------
 
 
-def run_child(tree: Path, variant: str, overrides: list[str]) -> dict:
+def run_child(tree: Path, variant: str, overrides: list[str], shared: bool = False) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    spec = json.dumps({"variant": variant, "overrides": overrides})
+    spec = json.dumps({"variant": variant, "overrides": overrides, "shared": shared})
     proc = subprocess.run(
         [sys.executable, str(Path(__file__).resolve()), "--child", spec],
         capture_output=True,
@@ -291,6 +450,25 @@ def table(results: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
+def shared_table(runs: dict[str, dict]) -> str:
+    """Per decision: each variant's time in the shared models' calls, and the bound they set."""
+    names = sorted({k for r in runs.values() for k in r["shared_s"]})
+    lines = [
+        "shared models, one instrumented run each (wall us per decision):",
+        f"| variant | total | shared | {' | '.join(names)} | most vs plain |",
+        "|---|---:|---:|" + "---:|" * len(names) + "---:|",
+    ]
+    plain = runs.get("plain")
+    for v, r in runs.items():
+        n, spent = r["decisions"], r["shared_s"]
+        shared = sum(spent.values())
+        # A loop making these calls at no cost of its own would take `shared` per decision.
+        bound = f"{plain['wall_s'] / plain['decisions'] / (shared / n):.2f} x" if plain else "-"
+        cells = " | ".join(f"{1e6 * spent.get(k, 0.0) / n:.1f}" for k in names)
+        lines.append(f"| {v} | {1e6 * r['wall_s'] / n:.1f} | {1e6 * shared / n:.1f} | {cells} | {bound} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", choices=sorted(CASES), default="paper")
@@ -298,6 +476,17 @@ def main() -> None:
     ap.add_argument("--steps", type=int, help="decisions per agent per episode (swarm cases)")
     ap.add_argument("--repeat", type=int, default=3, help="best of this many timings of each variant")
     ap.add_argument("--plain", action=argparse.BooleanOptionalAction, default=None, help="also time the plain loop")
+    ap.add_argument(
+        "--tight",
+        action="store_true",
+        help="also time the tight loop: the plain loop's work written as tight as we could",
+    )
+    ap.add_argument(
+        "--shared",
+        action="store_true",
+        help="also time, in one more run of each variant, its calls of the shared models (policies, association, "
+        "network samples) and print the most any loop making them could reach against the plain loop",
+    )
     ap.add_argument("--baseline-tree", type=Path, help="also time the variants from this checkout, interleaved")
     ap.add_argument("--uavs", type=int, help="override the case's number of UAVs (tiny test runs)")
     ap.add_argument("--devices", type=int, help="override the case's number of devices (tiny test runs)")
@@ -339,7 +528,8 @@ def main() -> None:
             f"{episodes} learning + 1 evaluation episodes of {steps} steps, {args.state} state, {args.start} start"
         )
     trees = [("", ROOT)] + ([(" @baseline", args.baseline_tree.resolve())] if args.baseline_tree else [])
-    variants = [(f"{v}{suffix}", tree, v) for suffix, tree in trees for v in ("des", "plain") if v == "des" or plain]
+    kinds = ["des"] + ["plain"] * plain + ["tight"] * args.tight
+    variants = [(f"{v}{suffix}", tree, v) for suffix, tree in trees for v in kinds]
     print(f"case {args.case}: {what}; best of {args.repeat}, interleaved")
     results: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
     for _ in range(args.repeat):
@@ -348,8 +538,12 @@ def main() -> None:
     print(table(results))
     rate = {k: runs[0]["decisions"] / min(r["cpu_s"] for r in runs) for k, runs in results.items()}
     for name in results:
-        if name.startswith("des") and name.replace("des", "plain", 1) in rate:
-            print(f"ratio: {name} reaches {rate[name] / rate[name.replace('des', 'plain', 1)]:.2f} x the plain loop")
+        for kind in ("des", "tight"):
+            if name.startswith(kind) and name.replace(kind, "plain", 1) in rate:
+                ratio = rate[name] / rate[name.replace(kind, "plain", 1)]
+                print(f"ratio: {name} reaches {ratio:.2f} x the plain loop")
+    if args.shared:
+        print(shared_table({v: run_child(ROOT, v, overrides, shared=True) for v in kinds}))
     if "des @baseline" in rate:
         print(f"speed-up: des reaches {rate['des'] / rate['des @baseline']:.2f} x des @baseline")
     if args.json:

@@ -74,8 +74,18 @@ def test_benchmarks_run(tmp_path: Path):
     # Timings are printed, never asserted (shared machines are noisy); this only keeps the
     # scripts working.
     bench = str(ROOT / "benchmarks/bench_decisions.py")
-    proc = run_script(bench, "--episodes", "1", "--steps", "20", "--repeat", "1", cwd=tmp_path)
+    proc = run_script(bench, "--episodes", "1", "--steps", "20", "--repeat", "1", "--tight", "--shared", cwd=tmp_path)
     assert "decisions/CPU-s" in proc.stdout and "ratio: des reaches" in proc.stdout
+    assert "ratio: tight reaches" in proc.stdout, proc.stdout
+    # The tight loop makes the plain loop's decisions (the same work), and every variant's
+    # shared calls take part of its time, so the bound is finite and positive.
+    timings, accounts = proc.stdout.split("shared models")
+    rows = {line.split("|")[1].strip(): line.split("|") for line in timings.splitlines() if line.startswith("| ")}
+    assert rows["tight"][2] == rows["plain"][2], proc.stdout
+    rows = {line.split("|")[1].strip(): line.split("|") for line in accounts.splitlines() if line.startswith("| ")}
+    for v in ("des", "plain", "tight"):
+        total, shared = float(rows[v][2]), float(rows[v][3])
+        assert 0 < shared < total and rows[v][-2].strip().endswith("x"), proc.stdout
     # Every swarm case, on tiny inputs; one also against a baseline tree (here the same tree).
     for case in ("50x10k", "200x100k", "1000x1M"):
         tiny = ["--case", case, "--uavs", "5", "--devices", "400", "--steps", "3", "--repeat", "1"]
