@@ -42,6 +42,7 @@ class DeviceField:
         #: Random-walk devices, whose straight legs are folded at the border.
         self.reflecting = np.zeros(0, dtype=bool)
         self._reflecting: slice | np.ndarray | None = None  # the random-walk devices' indices
+        self._straight: slice | np.ndarray | None = None  # the other mobile devices' indices
         self.legs = 0  # legs started, for the benchmarks
         #: Bumped when devices are added, so that cached associations are dropped.
         self.version = 0
@@ -78,9 +79,8 @@ class DeviceField:
         self.mobile = np.concatenate([self.mobile, np.full(k, mobility is not None)])
         reflect = mobility is not None and mobility.reflecting
         self.reflecting = np.concatenate([self.reflecting, np.full(k, reflect)])
-        idx = np.flatnonzero(self.reflecting)
-        contiguous = len(idx) and idx[-1] - idx[0] == len(idx) - 1  # the usual case: a slice, no copies
-        self._reflecting = slice(idx[0], idx[-1] + 1) if contiguous else (idx if len(idx) else None)
+        self._reflecting = _rows(self.reflecting)
+        self._straight = _rows(self.mobile & ~self.reflecting)
         self.version += 1
         self._cache_t = None
         if mobility is not None:
@@ -98,7 +98,10 @@ class DeviceField:
         """Positions (m) of every device now, shape (M, 2); cached per instant."""
         now = self.env.now
         if self._cache_t != now:
-            xy = mob.positions_at(self.p0, self.vel, self.t0, now)
+            xy = self.p0.copy()  # static devices stay where they are
+            r = self._straight
+            if r is not None:
+                xy[r] = mob.positions_at(self.p0[r], self.vel[r], self.t0[r], now)
             r = self._reflecting
             if r is not None:
                 xy[r] = mob.reflected_positions(self.p0[r], self.vel[r], self.t0[r], now, self.width_m, self.height_m)
@@ -126,6 +129,15 @@ class DeviceField:
         self.legs += np.size(i)
         # The position now is unchanged (legs are continuous), so only later instants move.
         self._cache_t = None
+
+
+def _rows(mask: np.ndarray) -> slice | np.ndarray | None:
+    """The indices of ``mask``: a slice when they are contiguous (the usual case: no copies),
+    else an index array; None when there are none."""
+    idx = np.flatnonzero(mask)
+    if not len(idx):
+        return None
+    return slice(idx[0], idx[-1] + 1) if idx[-1] - idx[0] == len(idx) - 1 else idx
 
 
 def _drive(field: DeviceField, i, legs: Iterator[mob.Leg]):

@@ -33,7 +33,7 @@ from actors.ports import UAVWorld
 from actors.timing import Late
 from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
 from uavbs_des.models.reward import flying_total
-from uavbs_des.models.sensing import received_distances, sensed_distances
+from uavbs_des.models.sensing import received_distances
 from uavbs_des.models.streams import stream
 
 _KILL = "kill"
@@ -220,7 +220,7 @@ class UAV:
         if w.sensing.from_messages:  # the latest positions received, aged like the scores
             d = received_distances(xyz[self.index], self.inbox.positions(now, w.max_age_s))
         else:
-            d = sensed_distances(w.sensing, self.index, xyz, w.active, self._sensing_rng)
+            d = w.sensed_distances(self.index, self._sensing_rng)
         others = w.others[self.index]
         scores, ages = self.inbox.view(now, w.max_age_s)
         held, dist = scores[others], d[others]

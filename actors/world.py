@@ -26,6 +26,7 @@ from uavbs_des.models.event_types import make_events
 from uavbs_des.models.params import Params, initial_devices, start_positions
 from uavbs_des.models.policy import Policy
 from uavbs_des.models.reward import Reward
+from uavbs_des.models.sensing import sensed_distance_matrix, sensed_distances
 from uavbs_des.models.streams import StreamFamily, stream
 
 
@@ -98,6 +99,9 @@ class World:
         self._assoc_key: tuple[float, int, int] | None = None
         self._serving = np.zeros(0, dtype=np.int64)
         self._scores = np.zeros(self.n_uavs, dtype=np.int64)
+        self._d2_key: tuple[float, int] | None = None
+        self._d2 = np.zeros((0, 0))
+        self._sensed: np.ndarray | None = None
         self._graph_key: tuple[float, int] | None = None
         self._graph: nx.Graph | None = None
         self._links: np.ndarray | None = None
@@ -283,14 +287,34 @@ class World:
         self.association()
         return self._scores
 
+    def _pair_d2(self) -> np.ndarray:
+        """(N, N) squared distances (m^2) between the UAVs now; cached per (instant, membership
+        version), so the _d2-based views below are dropped with it."""
+        key = (self.env.now, self.version)
+        if key != self._d2_key:
+            xyz = self.uav_xyz_now()
+            self._d2 = ((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=2)
+            self._d2_key, self._sensed = key, None
+        return self._d2
+
+    def sensed_distances(self, j: int, rng: np.random.Generator | None) -> np.ndarray:
+        """Distances (m) from UAV ``j`` to every UAV as its sensor measures them now
+        (:func:`uavbs_des.models.sensing.sensed_distances`; ``rng``, the agent's sensing stream,
+        draws the noise). Read-only: a noiseless sensor's rows come from one matrix per instant."""
+        if self.sensing.noise_m > 0.0:
+            return sensed_distances(self.sensing, j, self.uav_xyz_now(), self.active, rng)
+        d2 = self._pair_d2()
+        if self._sensed is None:
+            self._sensed = sensed_distance_matrix(self.sensing, d2, self.active)
+        return self._sensed[j]
+
     def _neighbour_links(self) -> np.ndarray:
         """(N, N) bool: flying UAVs within broadcast range of each other now; cached per
         (instant, membership version)."""
         key = (self.env.now, self.version)
         if key != self._graph_key:
             self._graph_key = key
-            xyz = self.uav_xyz_now()
-            d2 = ((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=2)
+            d2 = self._pair_d2()
             links = (d2 <= self.channel.p.range_m**2) & self.active[:, None] & self.active[None, :] & self.others
             if self._links is None or not np.array_equal(links, self._links):
                 self._links, self._graph, self._neighbours = links, None, {}

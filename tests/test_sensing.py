@@ -17,7 +17,7 @@ from conftest import Scripted, scenario
 from actors.world import World
 from uavbs_des.models.config import ScenarioError, defaults
 from uavbs_des.models.constants import POSITION_BITS
-from uavbs_des.models.sensing import SensingParams, sensed_distances
+from uavbs_des.models.sensing import SensingParams, sensed_distance_matrix, sensed_distances
 from uavbs_des.policy_io import load_into, save_policies
 from uavbs_des.run import make_policies, run
 
@@ -77,6 +77,26 @@ def test_sensed_distances_use_the_true_distance_for_the_range():
         assert not math.isnan(d[1]) and math.isnan(d[2])  # whatever the noise drew
     flying = np.array([True, False, True])
     assert math.isnan(sensed_distances(SensingParams(), 0, xyz, flying, None)[1])
+
+
+def test_one_matrix_gives_every_noiseless_sensor_bit_for_bit():
+    # The world computes a noiseless sensor's distances once per instant for every UAV; each
+    # row must be that UAV's own sensed_distances, to the last bit (NaNs and signed zeros too).
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        n = int(rng.integers(1, 9))
+        xyz = rng.uniform(0.0, 1000.0, (n, 3)) * (10.0 ** rng.integers(-3, 4))
+        if trial % 2:
+            xyz = np.round(xyz, 1)  # on the 0.1 m grid, with repeated positions
+        flying = rng.random(n) < 0.8
+        params = SensingParams("sensor", range_m=[math.inf, 300.0][trial % 2])
+        d2 = ((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=2)  # as actors/world.py does
+        matrix = sensed_distance_matrix(params, d2, flying)
+        for j in range(n):
+            one = sensed_distances(params, j, xyz, flying, None)
+            assert one.tobytes() == matrix[j].tobytes(), (trial, j)
+    with pytest.raises(ValueError, match="per agent"):
+        sensed_distance_matrix(SensingParams("sensor", noise_m=1.0), d2, flying)
 
 
 # --- messages -----------------------------------------------------------------------------

@@ -89,6 +89,28 @@ def sensed_distances(
     return d
 
 
+def sensed_distance_matrix(params: SensingParams, d2_m2: np.ndarray, flying: np.ndarray) -> np.ndarray:
+    """Every UAV's noiseless sensor at once: row j is :func:`sensed_distances` of UAV j, bit for
+    bit, when ``params.noise_m`` is 0 (noise needs each agent's own draws: use that function).
+
+    Args:
+        params: The sensor (``range_m``; ``noise_m`` must be 0).
+        d2_m2: (N, N) squared distances (m^2) between the true positions, each entry the sum
+            over (x, y, h) of the squared differences, in that order.
+        flying: (N,) bool, which UAVs are flying.
+
+    Returns:
+        (N, N) distances (m), a new array; NaN columns for UAVs not flying, NaN beyond range.
+    """
+    if params.noise_m > 0.0:
+        raise ValueError("a noisy sensor draws per agent: use sensed_distances")
+    d = np.sqrt(d2_m2)
+    if params.range_m != math.inf:
+        d[d > params.range_m] = np.nan
+    d[:, ~flying] = np.nan
+    return d
+
+
 def received_distances(own_xyz_m: np.ndarray, received_xyz_m: np.ndarray) -> np.ndarray:
     """Distances (m) from ``own_xyz_m`` (3,) to the positions received (N, 3), NaN where
     nothing fresh enough was received (a NaN row)."""
