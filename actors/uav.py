@@ -24,7 +24,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-import numpy as np
 import simpy
 
 from actors.battery import Battery
@@ -37,6 +36,7 @@ from uavbs_des.models.sensing import received_distances
 from uavbs_des.models.streams import stream
 
 _KILL = "kill"
+_UNITS = ACTION_UNIT.tolist()  # the actions' unit moves as Python floats
 _BATTERY_CHANGED = "battery_changed"
 
 
@@ -137,6 +137,7 @@ class UAV:
         self._flying = False
         self._profile: _PowerProfile | None = None  # power being drawn now, if any
         self._settled_s = 0.0  # energy is drawn up to this instant
+        self._box = tuple(zip(world.lower.tolist(), world.upper.tolist(), strict=True))  # (lower, upper) per axis (m)
         self.process = self.env.process(self._run())
 
     # --- hooks for events (failures, faults) ---------------------------------------------
@@ -241,11 +242,12 @@ class UAV:
     def _fly(self, action: int):
         """Fly one action and hover out the period; returns its energy (J). Raises _Death."""
         w = self.world
-        pos = w.uav_position(self.index)
-        unit = ACTION_UNIT[action]
-        # Staying inside the area and altitude band (np.minimum/maximum: np.clip is slower here).
+        pos = w.uav_position(self.index).tolist()
+        unit = _UNITS[action]
+        # Staying inside the area and altitude band: np.minimum(np.maximum(pos + unit * step,
+        # lower), upper) on Python floats, the same operations on three numbers, faster.
         step = w.vertical_step_m if unit[2] else w.horizontal_step_m
-        target = np.minimum(np.maximum(pos + unit * step, w.lower), w.upper)
+        target = [min(max(p + u * step, lo), hi) for p, u, (lo, hi) in zip(pos, unit, self._box, strict=True)]
         t_fly = math.dist(target, pos) / w.speed_mps
         w.set_uav_leg(self.index, pos, target, t_fly)
         before = self.record.energy_j

@@ -239,13 +239,14 @@ class World:
             return self._uav_p1[j].copy()
         return self._uav_p0[j] + self._uav_vel[j] * (now - self._uav_t0[j])
 
-    def set_uav_leg(self, j: int, pos: np.ndarray, target: np.ndarray, duration_s: float) -> None:
-        """UAV ``j`` flies in a straight line from ``pos`` now to ``target`` (m) in ``duration_s``
-        (s), then hovers there."""
+    def set_uav_leg(self, j: int, pos, target, duration_s: float) -> None:
+        """UAV ``j`` flies in a straight line from ``pos`` now to ``target`` ((x, y, h) in m) in
+        ``duration_s`` (s), then hovers there."""
         now = self.env.now
         self._uav_p0[j] = pos
         self._uav_p1[j] = target
-        self._uav_vel[j] = (target - pos) / duration_s if duration_s > 0.0 else 0.0
+        # (target - pos) / duration, one axis at a time: three numbers, faster than numpy's calls
+        self._uav_vel[j] = [(b - a) / duration_s for a, b in zip(pos, target, strict=True)] if duration_s > 0.0 else 0.0
         self._uav_t0[j] = now
         self._uav_t_stop[j] = now + duration_s
 

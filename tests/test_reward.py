@@ -1,5 +1,7 @@
 """The DQLSI reward, paper Eq. 8: R = coop + (e_{t-1} - e_t)/(e_t + e_{t-1}) + own."""
 
+import math
+
 import numpy as np
 import pytest
 from conftest import Scripted, load_example, scenario
@@ -167,3 +169,31 @@ def test_flying_total_is_the_nansum_of_the_flying_scores():
         total = flying_total(dist, scores)
         assert total == float(np.nansum(flying_scores(dist, scores)))
         assert isinstance(total, float)
+
+
+def test_comparable_local_totals_take_the_same_neighbours_at_every_size():
+    # Below _FEW neighbours the sums run on Python floats, above on numpy arrays: both must
+    # give the sums over the neighbours held (and flying) at both instants, computed by hand.
+    from uavbs_des.models.reward import _FEW, comparable_local_totals
+
+    rng = np.random.default_rng(11)
+    for n in (0, 1, 3, _FEW, _FEW + 1, 199):
+        for _ in range(20):
+            obs = []
+            for _ in range(2):
+                scores = rng.integers(0, 151, n).astype(float)
+                dist = rng.uniform(0.0, 900.0, n)
+                scores[rng.random(n) < 0.3] = np.nan
+                dist[rng.random(n) < 0.3] = np.nan
+                obs.append(build_observation(score=int(rng.integers(0, 151)), distances=dist, scores=scores))
+            prev, now = obs
+            both = [
+                k
+                for k in range(n)
+                if not any(math.isnan(v[k]) for o in obs for v in (o.neighbour_distances_m, o.neighbour_scores))
+            ]
+            expect = (
+                now.score + sum(now.neighbour_scores[k] for k in both),
+                prev.score + sum(prev.neighbour_scores[k] for k in both),
+            )
+            assert comparable_local_totals(prev, now) == expect

@@ -75,11 +75,30 @@ def comparable_local_totals(prev: Observation, now: Observation) -> tuple[float,
     like with like keeps the cooperative factor about the service. So the first decision, taken
     before any score was heard, compares the own score only.
     """
-
+    if len(now.neighbour_scores) <= _FEW:
+        # The same sums on Python floats (exact in any order: the scores are whole numbers),
+        # 0.8 us instead of 6 for the paper's three neighbours.
+        total, prev_total = float(now.score), float(prev.score)
+        for da, sa, db, sb in zip(
+            prev.neighbour_distances_m.tolist(),
+            prev.neighbour_scores.tolist(),
+            now.neighbour_distances_m.tolist(),
+            now.neighbour_scores.tolist(),
+            strict=True,
+        ):
+            if da == da and sa == sa and db == db and sb == sb:  # x == x: not NaN
+                total += sb
+                prev_total += sa
+        return total, prev_total
     a = flying_scores(prev.neighbour_distances_m, prev.neighbour_scores)
     b = flying_scores(now.neighbour_distances_m, now.neighbour_scores)
     both = ~np.isnan(a) & ~np.isnan(b)
     return float(now.score) + float(b[both].sum()), float(prev.score) + float(a[both].sum())
+
+
+#: Neighbours up to which :func:`comparable_local_totals` loops in Python (numpy's fixed cost
+#: per call is larger); beyond, numpy's loops are faster (7 us against 18 at 199 neighbours).
+_FEW = 32
 
 
 # --- the strategy and its registry -----------------------------------------------------------
