@@ -250,16 +250,20 @@ class BroadcastChannel:
     def _arrive(self, sender: int, receivers: list[int], score: int, sent_s: float, step: int, xyz, ev) -> None:
         if self.trace is not None and ev is not None:
             del self._in_flight[ev]
+        gone = 0
         for r in receivers:
             endpoint = self._endpoints[r]
             if endpoint is not None:
                 endpoint.receive(sender, score, sent_s, xyz)
-                self.delivered[sender] += 1
                 self._log(sent_s, sender, r, step, "delivered", self.env.now)
             else:
-                self.lost[sender] += 1
-                self.lost_receiver_gone[sender] += 1
+                gone += 1
                 self._log(sent_s, sender, r, step, "receiver_gone", self.env.now)
+        # Counted once per group: numpy's scalar updates cost more than the loop.
+        self.delivered[sender] += len(receivers) - gone
+        if gone:
+            self.lost[sender] += gone
+            self.lost_receiver_gone[sender] += gone
 
     def _arrive_due(self, ev) -> None:
         """The shared zero-delay event of an instant: deliver its copies in the order sent."""

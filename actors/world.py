@@ -20,7 +20,7 @@ from actors.devices import DeviceField
 from actors.events import EventRunner, UAVSlot
 from actors.monitor import Monitor
 from actors.uav import UAV
-from uavbs_des.models.channel import associate, connection_scores
+from uavbs_des.models.channel import serve
 from uavbs_des.models.energy import propulsion_power
 from uavbs_des.models.event_types import make_events
 from uavbs_des.models.params import Params, initial_devices, start_positions
@@ -276,10 +276,11 @@ class World:
         key = (self.env.now, self.version, self.devices.version)
         if key != self._assoc_key:
             live = np.flatnonzero(self.active)
-            local = associate(self.devices.positions(), self.uav_xyz_now()[live], self.radio)
+            local, counts = serve(self.devices.positions(), self.uav_xyz_now()[live], self.radio)
             # local indexes the live UAVs; map it back to UAV indices (-1 stays -1).
             self._serving = np.concatenate([live, [-1]])[local]
-            self._scores = connection_scores(self._serving, self.n_uavs)
+            self._scores = np.zeros(self.n_uavs, dtype=np.int64)
+            self._scores[live] = counts
             self._assoc_key = key
         return self._serving
 

@@ -16,6 +16,7 @@ from uavbs_des.models.channel import (
     connection_scores,
     coverage_grid,
     received_power,
+    serve,
     sinr,
 )
 
@@ -244,8 +245,10 @@ def test_association_invariants(layout):
     )
     ground = np.array(ground_l, dtype=float).reshape(-1, 2)
     uavs = np.array(uav_l, dtype=float).reshape(-1, 3)
-    serving = associate(ground, uavs, r)
+    serving, scores = serve(ground, uavs, r)
     m, n = len(ground), len(uavs)
+    assert np.array_equal(associate(ground, uavs, r), serving)
+    assert scores.shape == (n,) and np.array_equal(scores, connection_scores(serving, n))  # capped or not
     assert serving.shape == (m,)
     assert np.all((serving == UNSERVED) | ((serving >= 0) & (serving < n)))
     if n == 0:

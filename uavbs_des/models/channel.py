@@ -96,16 +96,27 @@ def associate(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) ->
     Returns:
         Integer array of shape (M,): index into ``uav_xyz`` or -1.
     """
+    return serve(ground_xy, uav_xyz, radio)[0]
+
+
+def serve(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`associate` and the connection scores it gives, in one pass.
+
+    Returns:
+        (serving UAV of every device or -1, shape (M,); C_j of every UAV, shape (N,)): the
+        scores are :func:`connection_scores` of the serving array.
+    """
     m, n = len(ground_xy), len(uav_xyz)
     if n == 0 or m == 0:
-        return np.full(m, UNSERVED, dtype=np.int64)
+        return np.full(m, UNSERVED, dtype=np.int64), np.zeros(n, dtype=np.int64)
     best, best_g = best_sinr(ground_xy, uav_xyz, radio)
     serving = np.where(best_g >= radio.threshold, best, UNSERVED)
     counts = np.bincount(serving[serving >= 0], minlength=n)
     over = np.flatnonzero(counts > radio.max_devices)
     if len(over):
         serving = _apply_cap(serving, best_g, over, radio.max_devices)
-    return serving
+        counts[over] = radio.max_devices  # an over-full UAV keeps exactly cap devices
+    return serving, counts
 
 
 #: Devices x UAVs per block of the association: 512 KiB of float64, so the temporaries of one
@@ -142,7 +153,10 @@ def best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) ->
         k = rx.argmax(axis=1)
         strongest = rx[np.arange(b - a), k]
         best[a:b] = k
-        best_g[a:b] = strongest / (rx.sum(axis=1) - strongest + radio.noise_w)
+        total = np.add.reduce(rx, axis=1)  # rx.sum(axis=1) without its Python wrapper
+        total -= strongest
+        total += radio.noise_w
+        np.divide(strongest, total, out=best_g[a:b])
     return best, best_g
 
 
