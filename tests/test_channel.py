@@ -307,6 +307,30 @@ def test_association_in_blocks_is_the_one_array_association_bit_for_bit(monkeypa
         assert np.array_equal(g_blocks, strongest / (rx.sum(axis=1) - strongest + r.noise_w))
 
 
+@pytest.mark.parametrize("alpha", [2.0, 2.7])
+def test_the_few_uavs_path_is_the_one_array_sinr_bit_for_bit(alpha):
+    # Up to FEW_UAVS the best SINR is computed UAV by UAV on the transposed array; it must be
+    # the (M, N) array's argmax and strongest / (sum - strongest + noise), to the last bit.
+    from uavbs_des.models import channel
+
+    rng = np.random.default_rng(3)
+    r = radio(noise_w=1e-13, path_loss_exponent=alpha)
+    for trial in range(400):
+        n = int(rng.integers(1, channel.FEW_UAVS + 1))
+        ground = rng.uniform(0.0, 1000.0, (int(rng.integers(1, 300)), 2))
+        uavs = np.column_stack([rng.uniform(0.0, 1000.0, (n, 2)), rng.uniform(200.0, 400.0, n)])
+        if trial % 3 == 0:
+            uavs[1:] = uavs[0]  # equal signals: the lower index wins
+        if trial % 4 == 0:
+            ground, uavs = np.round(ground, -1), np.round(uavs, -1)
+        rx = received_power(ground, uavs, r)
+        k = rx.argmax(axis=1)
+        strongest = rx[np.arange(len(rx)), k]
+        best, g = channel.best_sinr(ground, uavs, r)
+        assert np.array_equal(best, k)
+        assert g.tobytes() == (strongest / (rx.sum(axis=1) - strongest + r.noise_w)).tobytes()
+
+
 def test_numbas_pairwise_sum_is_numpys_sum_bit_for_bit():
     pytest.importorskip("numba")
     from uavbs_des.models._numba_kernels import _pairwise_sum

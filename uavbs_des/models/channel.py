@@ -149,6 +149,9 @@ def best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) ->
     rows = max(1, BLOCK_PAIRS // max(n, 1))
     for a in range(0, m, rows):
         b = min(a + rows, m)
+        if n <= FEW_UAVS:
+            _best_of_few(gx[a:b], gy[a:b], uav_xyz, radio, best[a:b], best_g[a:b])
+            continue
         rx = _received_power_into(gx[a:b], gy[a:b], uav_xyz, radio)
         k = rx.argmax(axis=1)
         strongest = rx[np.arange(b - a), k]
@@ -158,6 +161,47 @@ def best_sinr(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) ->
         total += radio.noise_w
         np.divide(strongest, total, out=best_g[a:b])
     return best, best_g
+
+
+#: Up to this many UAVs numpy sums a device's row of received powers in order, term after
+#: term (from 8 on, in its pairwise blocks), so :func:`_best_of_few` can sum UAV by UAV.
+FEW_UAVS = 7
+
+
+def _best_of_few(
+    gx: np.ndarray, gy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams, best: np.ndarray, best_g: np.ndarray
+) -> None:
+    """:func:`best_sinr` of a block for at most :data:`FEW_UAVS` UAVs, into ``best`` and ``best_g``.
+
+    The same numbers, bit for bit, on the transposed (N, M) array: one pass per UAV over
+    contiguous rows instead of a reduction over rows of N entries, a third faster at the
+    paper's 4 UAVs. (u - g)^2 is (g - u)^2 exactly; the strongest signal is kept by strict
+    comparison, so ties go to the lower index as with argmax; the total adds the UAVs in
+    index order, as numpy's sum does for fewer than 8 terms (tests/test_channel.py pins it).
+    """
+    d2 = uav_xyz[:, 0:1] - gx
+    np.multiply(d2, d2, out=d2)
+    dy = uav_xyz[:, 1:2] - gy
+    np.multiply(dy, dy, out=dy)
+    d2 += dy
+    d2 += uav_xyz[:, 2:3] ** 2
+    half = radio.path_loss_exponent / 2.0
+    if half == 1.0:
+        rx = np.divide(radio.gain_w, d2, out=d2)
+    else:
+        np.power(d2, -half, out=d2)
+        rx = np.multiply(radio.gain_w, d2, out=d2)
+    best[:] = 0
+    strongest = rx[0].copy()
+    total = rx[0].copy()
+    for j in range(1, len(rx)):
+        r = rx[j]
+        best[r > strongest] = j
+        np.maximum(strongest, r, out=strongest)
+        total += r
+    total -= strongest
+    total += radio.noise_w
+    np.divide(strongest, total, out=best_g)
 
 
 def _apply_cap(serving: np.ndarray, best_g: np.ndarray, over: np.ndarray, cap: int) -> np.ndarray:
