@@ -118,6 +118,21 @@ def test_a_family_is_its_single_streams_bit_for_bit(seed, head, indices, tail):
     assert family[0] is gens[0]
 
 
+@pytest.mark.parametrize(
+    ("indices", "error"),
+    [([0, True], TypeError), ([1.0], TypeError), ([-1], ValueError), ([2**32], ValueError), ([2**70], ValueError)],
+)  # fmt: skip
+def test_a_family_checks_its_indices_as_a_stream_checks_a_key(indices, error):
+    from uavbs_des.models.streams import StreamFamily
+
+    with pytest.raises(error):
+        StreamFamily(0, ("device",), indices)
+    with pytest.raises(error):
+        stream(0, "device", indices[-1])
+    with pytest.raises(TypeError):  # an index is an int (a stream's key part may be a str)
+        StreamFamily(0, ("device",), ["a"])
+
+
 def test_an_empty_family_draws_nothing():
     from uavbs_des.models.streams import StreamFamily
 

@@ -71,23 +71,37 @@ def _int_words(n: int) -> list[int]:
     return words
 
 
-def _hashmix(value: np.ndarray, const: list[int]) -> np.ndarray:
-    value = value ^ _U32(const[0])
-    const[0] = (const[0] * _MULT_A) & _M32
+def _hashmix(value, const: list[int]):
+    """SeedSequence's hashmix of a word: a Python int (a word every stream shares, hashed
+    once) or a (K,) uint32 array (a word per stream)."""
+    c = const[0]
+    const[0] = (c * _MULT_A) & _M32
+    if isinstance(value, int):
+        value = ((value ^ c) * const[0]) & _M32
+        return value ^ (value >> 16)
+    value = value ^ _U32(c)
     value = value * _U32(const[0])
     return value ^ (value >> _U32(16))
 
 
-def _mix(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    r = _U32(_MIX_L) * x - _U32(_MIX_R) * y
+def _mix(x, y):
+    """SeedSequence's mix of two words, each a Python int or a (K,) uint32 array."""
+    if isinstance(x, int) and isinstance(y, int):
+        r = (_MIX_L * x - _MIX_R * y) & _M32
+        return r ^ (r >> 16)
+    # A shared word enters as a uint32 scalar, products of arrays wrap modulo 2^32 as numpy's do.
+    lx = _U32(_MIX_L * x & _M32) if isinstance(x, int) else _U32(_MIX_L) * x
+    ry = _U32(_MIX_R * y & _M32) if isinstance(y, int) else _U32(_MIX_R) * y
+    r = lx - ry
     return r ^ (r >> _U32(16))
 
 
-def _pool(entropy: list[np.ndarray]) -> list[np.ndarray]:
-    """SeedSequence.mix_entropy of the word columns ``entropy`` (each a (K,) uint32 array)."""
+def _pool(entropy: list, k: int) -> list[np.ndarray]:
+    """SeedSequence.mix_entropy of the word columns ``entropy`` (each a Python int shared by
+    the K streams, or a (K,) uint32 array), as (K,) uint32 columns: the shared words are
+    mixed once, as Python ints, until the first word per stream."""
     const = [_INIT_A]
-    zero = np.zeros_like(entropy[0])
-    mixer = [_hashmix(entropy[i] if i < len(entropy) else zero, const) for i in range(_POOL)]
+    mixer = [_hashmix(entropy[i] if i < len(entropy) else 0, const) for i in range(_POOL)]
     for src in range(_POOL):
         for dst in range(_POOL):
             if src != dst:
@@ -95,7 +109,7 @@ def _pool(entropy: list[np.ndarray]) -> list[np.ndarray]:
     for src in range(_POOL, len(entropy)):
         for dst in range(_POOL):
             mixer[dst] = _mix(mixer[dst], _hashmix(entropy[src], const))
-    return mixer
+    return [np.full(k, m, dtype=_U32) if isinstance(m, int) else m for m in mixer]
 
 
 def _state_words(pool: list[np.ndarray], n_words: int) -> list[np.ndarray]:
@@ -156,6 +170,23 @@ def _as_ints(limbs: list[np.ndarray]) -> list[int]:
     return [w | x << 32 | y << 64 | z << 96 for w, x, y, z in zip(a, b, c, d, strict=True)]
 
 
+def _index_words(indices) -> np.ndarray:
+    """The index words of a family as a (K,) uint32 array, checked as :func:`_key_words`
+    checks one key part (ints in [0, 2**32), no bools)."""
+    values = list(indices)
+    if any(isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) for i in values):
+        bad = next(i for i in values if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)))
+        raise TypeError(f"stream key parts are int or str, got {bad!r}")
+    try:
+        out = np.array(values, dtype=np.int64) if values else np.zeros(0, dtype=np.int64)
+    except OverflowError:
+        out = None
+    if out is None or (len(out) and not (0 <= out.min() and out.max() < 2**32)):
+        bad = next(i for i in values if not 0 <= i < 2**32)
+        raise ValueError(f"stream key integers must be in [0, 2**32), got {bad}")
+    return out.astype(_U32)
+
+
 class StreamFamily:
     """The streams ``stream(seed, *head, i, *tail)`` of many indices ``i``, seeded and drawn
     together on arrays: ``family.random(k)[r]`` is ``stream(seed, *head, indices[r],
@@ -174,16 +205,16 @@ class StreamFamily:
 
     def __init__(self, seed: int, head: tuple[int | str, ...], indices, tail: tuple[int | str, ...] = ()) -> None:
         self.seed, self.head, self.tail = seed, head, tail
-        self.indices = [int(_key_words(i)[1]) for i in indices]
-        k = len(self.indices)
-        col = lambda w: np.full(k, w, dtype=_U32)  # noqa: E731  (a word shared by every stream)
+        index = _index_words(indices)
+        self.indices = index.tolist()
+        k = len(index)
         run = _int_words(seed)
         run += [0] * max(0, _POOL - len(run))  # numpy pads the run entropy when there is a spawn key
-        words = [col(w) for w in run]
-        words += [col(w) for part in head for w in _key_words(part)]
-        words += [col(_INT), np.array(self.indices, dtype=_U32)]
-        words += [col(w) for part in tail for w in _key_words(part)]
-        sw = _state_words(_pool(words), 8)
+        words: list = list(run)  # the words every stream shares are Python ints, the index an array
+        words += [w for part in head for w in _key_words(part)]
+        words += [_INT, index]
+        words += [w for part in tail for w in _key_words(part)]
+        sw = _state_words(_pool(words, k), 8)
         s = np.uint64(32)
         v = [sw[2 * i] | (sw[2 * i + 1] << s) for i in range(4)]  # generate_state(4, uint64)
         # pcg64_set_seed: initstate = (v0, v1), initseq = (v2, v3) as (high, low) words.
