@@ -96,8 +96,8 @@ class QTable:
             i = self._index[key] = len(self._index)
             if i == len(self._values):  # grow by doubling: amortised O(1) per new state
                 self._values = np.concatenate([self._values, np.zeros_like(self._values)])
-        row = self._values[i]
-        row[action] += learning_rate * (target - row[action])
+        q = float(self._values[i, action])  # Python floats: numpy's arithmetic, without its calls
+        self._values[i, action] = q + learning_rate * (target - q)
         self._visits[key] = self._visits.get(key, 0) + 1
 
     @property

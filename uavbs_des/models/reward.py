@@ -63,6 +63,8 @@ def flying_total(distances_m: np.ndarray, scores: np.ndarray) -> float:
     """The sum of the neighbour scores held that still count (:func:`flying_scores`, NaNs
     skipped): ``np.nansum(flying_scores(...))``, the same value for scores that are counts
     (whole numbers add exactly in any order), at a third of its cost."""
+    if len(scores) <= _FEW:  # on Python floats, as comparable_local_totals
+        return float(sum(s for d, s in zip(distances_m.tolist(), scores.tolist(), strict=True) if d == d and s == s))
     return float(scores[(distances_m == distances_m) & (scores == scores)].sum())
 
 
