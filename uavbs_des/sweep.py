@@ -495,8 +495,10 @@ def open_executor(
         except (OSError, TimeoutError, ValueError) as e:
             raise ScenarioError("--scheduler", None, f"cannot reach {scheduler}: {e}") from None
         engine = DaskEngine(client, scheduler)
-        # The client logs a traceback for every failed reconnection; the sweep says what matters.
-        names = ["distributed", *(n for n in logging.root.manager.loggerDict if n.startswith("distributed."))]
+        # The client logs a traceback for every failed reconnection, and its event loop (tornado)
+        # one for a cancelled future when the scheduler goes away; the sweep says what matters.
+        names = ["distributed", "tornado.application"]
+        names += [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
         levels = {n: logging.getLogger(n).level for n in names}
         for n in names:
             logging.getLogger(n).setLevel(logging.CRITICAL)
