@@ -88,10 +88,10 @@ class DeviceField:
                 raise ValueError("mobile devices need one random stream each")
             if mobility.grouped:
                 idx = np.arange(first, first + k)
-                self.env.process(_drive(self, idx, mobility.group_legs(rngs, lambda: self.positions()[idx])))
+                _drive(self, idx, mobility.group_legs(rngs, lambda: self.positions()[idx]))
             else:
                 for i, rng in zip(range(first, first + k), rngs, strict=True):
-                    self.env.process(_drive(self, i, mobility.device_legs(rng, partial(self.position_of, i))))
+                    _drive(self, i, mobility.device_legs(rng, partial(self.position_of, i)))
         return range(first, first + k)
 
     def positions(self) -> np.ndarray:
@@ -140,8 +140,20 @@ def _rows(mask: np.ndarray) -> slice | np.ndarray | None:
     return slice(idx[0], idx[-1] + 1) if idx[-1] - idx[0] == len(idx) - 1 else idx
 
 
-def _drive(field: DeviceField, i, legs: Iterator[mob.Leg]):
-    """Start each leg of ``legs`` for device(s) ``i`` when the one before ends."""
-    for pos, vel, duration in legs:
-        field.set_leg(i, pos, vel)
-        yield field.env.timeout(duration)
+def _drive(field: DeviceField, i, legs: Iterator[mob.Leg]) -> None:
+    """Start each leg of ``legs`` for device(s) ``i`` when the one before ends, the first now.
+
+    A callback on each leg's timeout, not a process: the same legs at the same instants
+    (a leg starts where the last ended, so the order among events of one instant does not
+    move a position), without a process and its start event per device.
+    """
+    env = field.env
+
+    def next_leg(_event=None) -> None:
+        leg = next(legs, None)
+        if leg is not None:
+            pos, vel, duration = leg
+            field.set_leg(i, pos, vel)
+            env.timeout(duration).callbacks.append(next_leg)
+
+    next_leg()

@@ -86,24 +86,32 @@ def random_walk_velocities(
 
 def random_waypoint_leg(
     rng: np.random.Generator,
-    pos: np.ndarray,
+    pos,
     width_m: float,
     height_m: float,
     speed_min_mps: float,
     speed_max_mps: float,
 ) -> tuple[np.ndarray, float]:
-    """A new RWP travel leg from ``pos``.
+    """A new RWP travel leg from ``pos`` ((x, y) in m).
 
     Returns:
         (velocity in m/s, travel time in s) towards a destination uniform in the area.
     """
-    dest = np.array([rng.uniform(0.0, width_m), rng.uniform(0.0, height_m)])
+    dest_x, dest_y = rng.uniform(0.0, width_m), rng.uniform(0.0, height_m)
     speed = rng.uniform(speed_min_mps, speed_max_mps)
-    delta = dest - pos
-    dist = math.hypot(delta[0], delta[1])
+    # On Python floats: numpy's operations on two numbers, without its calls.
+    dx, dy = dest_x - pos[0], dest_y - pos[1]
+    dist = math.hypot(dx, dy)
     if dist == 0.0:
         return np.zeros(2), 0.0
-    return delta * (speed / dist), dist / speed
+    k = speed / dist
+    return np.array((dx * k, dy * k)), dist / speed
+
+
+def clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip(x, lo, hi)`` of one float, by numpy's rule (signed zeros included)."""
+    x = lo if x < lo else x  # equal values keep x, as numpy does
+    return hi if x > hi else x
 
 
 def random_waypoint_pause(rng: np.random.Generator, pause_max_s: float) -> float:
@@ -299,7 +307,8 @@ class RandomWaypoint(MobilityModel):
             pause = random_waypoint_pause(rng, self.pause_max_s)
             if pause > 0.0:
                 yield where(), (0.0, 0.0), pause
-            pos = np.clip(where(), 0.0, [w, h])  # a destination up to rounding
+            x, y = where()
+            pos = (clip(x, 0.0, w), clip(y, 0.0, h))  # a destination up to rounding
             vel, travel = random_waypoint_leg(rng, pos, w, h, self.speed_min_mps, self.speed_max_mps)
             yield pos, vel, travel
 
