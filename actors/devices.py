@@ -21,7 +21,7 @@ import simpy
 
 from uavbs_des.models import mobility as mob
 from uavbs_des.models.mobility import MobilityModel
-from uavbs_des.models.streams import StreamFamily
+from uavbs_des.models.streams import FamilyRows, StreamFamily
 
 
 class DeviceField:
@@ -90,6 +90,8 @@ class DeviceField:
                 idx = np.arange(first, first + k)
                 _drive(self, idx, mobility.group_legs(rngs, lambda: self.positions()[idx]))
             else:
+                if mobility.uniform_draws and isinstance(rngs, StreamFamily):
+                    rngs = FamilyRows(rngs)  # no Generator object per device
                 for i, rng in zip(range(first, first + k), rngs, strict=True):
                     _drive(self, i, mobility.device_legs(rng, partial(self.position_of, i)))
         return range(first, first + k)

@@ -10,7 +10,8 @@ beside a plain synchronous loop, at the paper's size and at swarm sizes.
 Cases (each one command that prints a table):
 
 * ``paper`` -- ``scenarios/paper/dynamic_even_rw.toml`` as it is (4 UAVs, 400 devices, half
-  mobile): E learning episodes plus one evaluation episode, whole episodes.
+  mobile): E learning episodes plus one evaluation episode, whole episodes. ``--scenario``
+  times another base scenario (the plain loop only with random-walk devices).
 * ``50x10k``, ``200x100k``, ``1000x1M`` -- N UAVs and M devices, half of them mobile (random
   walk), on a square area scaled to keep the paper's density of 400 devices per km^2 (5 km,
   15.8 km and 50 km sides); the UAVs start on a regular grid over the area at the lowest
@@ -56,7 +57,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER = ROOT / "scenarios/paper/dynamic_even_rw.toml"
+#: The base scenario of every case (``--scenario``), relative to the tree timed.
+PAPER = "scenarios/paper/dynamic_even_rw.toml"
 #: The paper's density: 400 devices on 1 km^2.
 DEVICES_PER_KM2 = 400.0
 #: The broadcast range (m) of the swarm-size cases: the agents' locality.
@@ -101,7 +103,7 @@ def scale_overrides(n_uavs: int, n_devices: int, steps: int, locality_state: boo
 # --- the child process: one timing ---------------------------------------------------------
 
 
-def _load(overrides: list[str]):
+def _load(overrides: list[str], base: str = PAPER):
     from uavbs_des.models import checks, config
 
     key = config.SCHEMA["uavs.count"]
@@ -113,7 +115,7 @@ def _load(overrides: list[str]):
         config.SCHEMA["uavs.count"] = config.Key(checks.integer(1), key.default, key.unit, key.doc)
     # An older tree has no learning.neighbour_state: it runs with its full-neighbour state.
     overrides = [o for o in overrides if o.split("=", 1)[0] in config.SCHEMA]
-    return config.load_scenario(str(PAPER), overrides)
+    return config.load_scenario(base, overrides)
 
 
 def des(scenario) -> dict:
@@ -399,7 +401,7 @@ def instrument() -> dict[str, float]:
 
 def child(spec: dict) -> dict:
     """One timing in this process (its tree is first on sys.path)."""
-    scenario = _load(spec["overrides"])
+    scenario = _load(spec["overrides"], spec["scenario"])
     import actors.world  # noqa: F401  (imports are not timed)
     import uavbs_des.run  # noqa: F401
 
@@ -418,9 +420,9 @@ def child(spec: dict) -> dict:
 # --- the parent: interleaved timings and the table -----------------------------------------
 
 
-def run_child(tree: Path, variant: str, overrides: list[str], shared: bool = False) -> dict:
+def run_child(tree: Path, variant: str, overrides: list[str], base: str, shared: bool = False) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    spec = json.dumps({"variant": variant, "overrides": overrides, "shared": shared})
+    spec = json.dumps({"variant": variant, "overrides": overrides, "scenario": base, "shared": shared})
     proc = subprocess.run(
         [sys.executable, str(Path(__file__).resolve()), "--child", spec],
         capture_output=True,
@@ -472,6 +474,9 @@ def shared_table(runs: dict[str, dict]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", choices=sorted(CASES), default="paper")
+    ap.add_argument(
+        "--scenario", default=PAPER, help="base scenario of the case, relative to the checkout (default: %(default)s)"
+    )
     ap.add_argument("--episodes", type=int, help="learning episodes (plus 1 evaluation episode in the paper case)")
     ap.add_argument("--steps", type=int, help="decisions per agent per episode (swarm cases)")
     ap.add_argument("--repeat", type=int, default=3, help="best of this many timings of each variant")
@@ -512,11 +517,16 @@ def main() -> None:
     n, m, steps, episodes, plain = CASES[args.case]
     episodes = args.episodes or episodes
     plain = plain if args.plain is None else args.plain
+    if _load([], str(ROOT / args.scenario))["devices.mobility"] != "random_walk":
+        # The plain and tight loops move their devices by random walk: not the same work.
+        if args.plain or args.tight:
+            ap.error(f"--plain and --tight move devices by random walk; {args.scenario} does not")
+        plain = False
     if n is None:
         overrides = [f"learning.episodes={episodes}", "learning.eval_episodes=1"]
         if args.steps:
             overrides.append(f"learning.max_steps={args.steps}")
-        what = f"{PAPER.relative_to(ROOT)}: {episodes} learning + 1 evaluation episodes"
+        what = f"{args.scenario}: {episodes} learning + 1 evaluation episodes"
     else:
         n, m, steps = args.uavs or n, args.devices or m, args.steps or steps
         overrides = [f"learning.episodes={episodes}", "learning.eval_episodes=1"] + scale_overrides(
@@ -534,7 +544,7 @@ def main() -> None:
     results: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
     for _ in range(args.repeat):
         for name, tree, v in variants:
-            results[name].append(run_child(tree, v, overrides))
+            results[name].append(run_child(tree, v, overrides, args.scenario))
     print(table(results))
     rate = {k: runs[0]["decisions"] / min(r["cpu_s"] for r in runs) for k, runs in results.items()}
     for name in results:
@@ -543,11 +553,11 @@ def main() -> None:
                 ratio = rate[name] / rate[name.replace(kind, "plain", 1)]
                 print(f"ratio: {name} reaches {ratio:.2f} x the plain loop")
     if args.shared:
-        print(shared_table({v: run_child(ROOT, v, overrides, shared=True) for v in kinds}))
+        print(shared_table({v: run_child(ROOT, v, overrides, args.scenario, shared=True) for v in kinds}))
     if "des @baseline" in rate:
         print(f"speed-up: des reaches {rate['des'] / rate['des @baseline']:.2f} x des @baseline")
     if args.json:
-        sc = _load(overrides)
+        sc = _load(overrides, str(ROOT / args.scenario))
         n_uavs, n_devices = sc["uavs.count"], sc["devices.static"] + sc["devices.mobile"]
         case = {"case": args.case, "uavs": n_uavs, "devices": n_devices, "overrides": overrides, "runs": results}
         args.json.write_text(json.dumps(case, indent=1) + "\n")

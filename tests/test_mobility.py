@@ -419,6 +419,24 @@ def test_the_field_drives_random_waypoint_with_the_reference_draws():
     np.testing.assert_allclose([r[3] for r in field.record], ref_t0, rtol=0, atol=1e-9)
 
 
+def test_the_field_drives_random_waypoint_from_a_family_with_the_streams_draws():
+    # From a stream family the field reads each device's draws ahead on arrays (FamilyRows):
+    # the legs are those of the same streams as generator objects, leg for leg, bit for bit.
+    from uavbs_des.models.streams import StreamFamily, stream
+
+    model = mob.make_mobility(defaults().with_overrides({"devices.mobility": "random_waypoint"}))
+    start = np.random.default_rng(1).uniform(0.0, 1000.0, (25, 2))
+    records = []
+    for rngs in (StreamFamily(4, ("device",), range(25), ("mobility", 0)),
+                 [stream(4, "device", i, "mobility", 0) for i in range(25)]):  # fmt: skip
+        env = simpy.Environment()
+        field = RecordingField(env, 1000.0, 1000.0)
+        field.add(start, model, rngs)
+        env.run(until=2000.0)
+        records.append([(i, np.asarray(p).tobytes(), np.asarray(v).tobytes(), t) for i, p, v, t in field.record])
+    assert len(records[0]) > 25 * 10 and records[0] == records[1]
+
+
 def test_the_field_drives_random_walk_as_one_process_per_batch():
     env = simpy.Environment()
     field = RecordingField(env, 1000.0, 1000.0)

@@ -137,3 +137,22 @@ def test_an_empty_family_draws_nothing():
     from uavbs_des.models.streams import StreamFamily
 
     assert StreamFamily(0, ("device",), []).random(2).shape == (0, 2)
+
+
+@pytest.mark.parametrize("block", [1, 3, 16])
+def test_family_rows_read_at_any_pace_are_the_streams_generators(block):
+    # Each stream's uniform() and random() in its own order, whatever the others read.
+    from uavbs_des.models.streams import FamilyRows, StreamFamily
+
+    rows = FamilyRows(StreamFamily(5, ("device",), range(30), ("mobility", 1)), block=block)
+    gens = [stream(5, "device", i, "mobility", 1) for i in range(30)]
+    pick = np.random.default_rng(0)
+    assert len(rows) == 30
+    for step in range(3000):
+        r = int(pick.integers(3)) if step % 2 else int(pick.integers(30))  # three streams read most
+        if step % 3:
+            lo, hi = sorted(float(v) for v in pick.uniform(-5.0, 1000.0, 2))
+            assert rows[r].uniform(lo, hi) == gens[r].uniform(lo, hi)
+        else:
+            assert rows[r].random() == gens[r].random()
+    assert rows[7].uniform(0, 10) == gens[7].uniform(0, 10)  # int bounds, as numpy takes them

@@ -147,6 +147,10 @@ class MobilityModel:
         reflecting: The positions are the straight legs folded into the area in closed form
             (:func:`reflected_positions`), so the model may ignore the border; else its legs
             must stay inside the area.
+        uniform_draws: Its :meth:`device_legs` only draws ``rng.uniform(low, high)`` and
+            ``rng.random()`` (floats), so the device field may hand it a stream of a family
+            drawn ahead on arrays (:class:`~uavbs_des.models.streams.FamilyRows`: the same
+            numbers) instead of a Generator object per device.
         width_m, height_m: The area (m).
     """
 
@@ -154,6 +158,7 @@ class MobilityModel:
     params: ClassVar[Mapping[str, Param]] = {}
     grouped: ClassVar[bool] = False
     reflecting: ClassVar[bool] = False
+    uniform_draws: ClassVar[bool] = False
 
     def __init__(self, values: Mapping[str, Any], width_m: float, height_m: float) -> None:
         self.width_m, self.height_m = width_m, height_m
@@ -300,6 +305,7 @@ class RandomWaypoint(MobilityModel):
         "speed_max_mps": SPEED_MAX,
         "pause_max_s": Param(number(0), 10.0, "s", "Longest random-waypoint pause."),
     }
+    uniform_draws = True
 
     def device_legs(self, rng, where):
         w, h = self.width_m, self.height_m

@@ -263,3 +263,61 @@ class StreamFamily:
 
     def __iter__(self):
         return iter(self.generators())
+
+
+class FamilyRows:
+    """The streams of a :class:`StreamFamily` read one at a time, drawn ahead on arrays.
+
+    ``rows[r].uniform(low, high)`` is stream r's next ``Generator.uniform(low, high)`` (a
+    float, bit for bit: numpy's ``low + (high - low) * next_double``), and ``rows[r].random()``
+    its next ``Generator.random()``. The doubles are drawn for every stream at once, ``block`` at
+    a time, when one stream has used up its share: each stream's numbers come in its own order
+    whoever reads first, so the rows can be read at any pace without a Generator object each.
+
+    Args:
+        family: The streams, at their current positions (nothing drawn from them since).
+        block: Doubles drawn per stream at a time.
+    """
+
+    def __init__(self, family: StreamFamily, block: int = 16) -> None:
+        self._family, self._block = family, block
+        self._base = 0  # absolute position of the buffer's first column
+        self._buf = np.zeros((len(family), 0))
+        self._pos = [0] * len(family)  # absolute position of each stream's next double
+        self._rows = [_Row(self, r) for r in range(len(family))]
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __getitem__(self, r: int) -> _Row:
+        return self._rows[r]
+
+    def __iter__(self):
+        return iter(self._rows)
+
+    def next_double(self, r: int) -> float:
+        """Stream r's next uniform double in [0, 1)."""
+        at = self._pos[r] - self._base
+        if at >= self._buf.shape[1]:
+            keep = min(self._pos) - self._base  # columns every stream is past are dropped
+            self._buf = np.concatenate([self._buf[:, keep:], self._family.random(self._block)], axis=1)
+            self._base += keep
+            at -= keep
+        self._pos[r] += 1
+        return float(self._buf[r, at])
+
+
+class _Row:
+    """One stream of :class:`FamilyRows`: the draws of a Generator that models may ask for."""
+
+    __slots__ = ("_rows", "_r")
+
+    def __init__(self, rows: FamilyRows, r: int) -> None:
+        self._rows, self._r = rows, r
+
+    def random(self) -> float:
+        return self._rows.next_double(self._r)
+
+    def uniform(self, low: float = 0.0, high: float = 1.0) -> float:
+        low, high = float(low), float(high)
+        return low + (high - low) * self._rows.next_double(self._r)
