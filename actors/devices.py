@@ -128,7 +128,7 @@ class DeviceField:
         self.p0[i] = pos
         self.vel[i] = vel
         self.t0[i] = self.env.now
-        self.legs += np.size(i)
+        self.legs += i.size if isinstance(i, np.ndarray) else 1  # np.size of an int costs 4 us
         # The position now is unchanged (legs are continuous), so only later instants move.
         self._cache_t = None
 
