@@ -17,7 +17,7 @@ from actors.world import World
 from uavbs_des.cli import main
 from uavbs_des.models import baselines as B
 from uavbs_des.models.config import ScenarioError, defaults
-from uavbs_des.models.policy import ACTIONS, STATIONARY, Observation
+from uavbs_des.models.policy import ACTION_UNIT, ACTIONS, STATIONARY, Observation
 from uavbs_des.models.qlearning import DQLSIPolicy, StateSpace
 from uavbs_des.run import make_policies, run
 
@@ -322,3 +322,17 @@ def test_cli_method_override_runs_a_baseline(tmp_path):
     )
     assert code == 0 and (out / "summary.json").is_file()
     assert main(["validate", str(paper), "--set", "method=nope"]) == 2
+
+
+def test_step_toward_is_the_array_argmin_bit_for_bit():
+    # On Python floats, the same numbers as np.clip, the squared sums and np.argmin on arrays.
+    rng = np.random.default_rng(8)
+    steps = np.array([20.0, 20.0, 15.0])
+    for trial in range(2000):
+        pos = np.round(rng.uniform([-5.0, -5.0, 195.0], [1005.0, 1005.0, 405.0]), int(trial % 3))
+        target = pos + rng.choice([0.0, 10.0, 20.0, 35.0]) * rng.uniform(-1.0, 1.0, 3)
+        moved = np.clip(pos + ACTION_UNIT * steps, LOWER, UPPER)
+        dist = np.sqrt(((moved - target) ** 2).sum(axis=1))
+        best = int(np.argmin(dist))
+        want = best if dist[best] < math.dist(pos, target) - 1e-9 else STATIONARY
+        assert B.step_toward(pos, target, 20.0, 15.0, LOWER, UPPER) == want

@@ -187,14 +187,6 @@ def test_random_waypoint_leg_reaches_a_destination_inside():
         assert -1e-9 <= dest[0] <= 300.0 + 1e-9 and -1e-9 <= dest[1] <= 100.0 + 1e-9
 
 
-def test_clip_is_numpys_clip_of_one_float():
-    values = [-1.0, -0.0, 0.0, 1e-300, 5.0, 10.0, 10.000000000000002, 11.0, math.inf, -math.inf, math.nan]
-    for x in values:
-        for lo, hi in ((0.0, 10.0), (-0.0, 10.0), (0.0, 0.0)):
-            got, want = mob.clip(x, lo, hi), float(np.clip(x, lo, hi))
-            assert np.array(got).tobytes() == np.array(want).tobytes(), (x, lo, hi)  # signed zeros, NaN
-
-
 def test_random_waypoint_pause():
     rng = np.random.default_rng(3)
     assert mob.random_waypoint_pause(rng, 0.0) == 0.0

@@ -43,6 +43,7 @@ import numpy as np
 from uavbs_des.models.channel import RadioParams, associate, received_power
 from uavbs_des.models.policy import ACTION_UNIT, STATIONARY
 from uavbs_des.models.qlearning import StateSpace
+from uavbs_des.models.scalar import clip
 
 #: Methods that are centralised baselines (``method`` other than ``dqlsi``).
 BASELINES = ("cql", "is", "es", "is_mozaffari", "cql_centroid")
@@ -97,12 +98,25 @@ def step_toward(
         closer (it is within half a step of the target on every axis): it has arrived. Ties go
         to the first action in the order of the actions.
     """
-    steps = np.array([horizontal_step_m, horizontal_step_m, vertical_step_m])
-    moved = np.clip(position_m + ACTION_UNIT * steps, lower_m, upper_m)
-    dist = np.sqrt(((moved - target_m) ** 2).sum(axis=1))
+    # np.clip(position + ACTION_UNIT * steps, lower, upper), the distances to the target and
+    # their argmin, on Python floats: the same operations on 7 x 3 numbers, without numpy's calls.
+    steps = (horizontal_step_m, horizontal_step_m, vertical_step_m)
+    p, t = [float(v) for v in position_m], [float(v) for v in target_m]
+    box = [(float(lo), float(hi)) for lo, hi in zip(lower_m, upper_m, strict=True)]
+    best, best_d = 0, math.inf
+    for a, unit in enumerate(_UNITS):
+        d2 = 0.0
+        for k in range(3):
+            e = clip(p[k] + unit[k] * steps[k], *box[k]) - t[k]
+            d2 = d2 + e * e if k else e * e  # the three squares summed in order, as numpy does
+        d = math.sqrt(d2)
+        if d < best_d:  # the first of equal distances, as argmin
+            best, best_d = a, d
     here = math.dist(position_m, target_m)
-    best = int(np.argmin(dist))
-    return best if dist[best] < here - 1e-9 else STATIONARY
+    return best if best_d < here - 1e-9 else STATIONARY
+
+
+_UNITS = ACTION_UNIT.tolist()
 
 
 # --- assignment of UAVs to positions ------------------------------------------------------

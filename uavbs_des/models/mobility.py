@@ -36,6 +36,7 @@ import numpy as np
 
 from uavbs_des.models.checks import Param, number
 from uavbs_des.models.registry import Registry
+from uavbs_des.models.scalar import clip
 from uavbs_des.models.streams import StreamFamily
 
 #: Entry-point group through which installed packages can provide mobility models.
@@ -106,12 +107,6 @@ def random_waypoint_leg(
         return np.zeros(2), 0.0
     k = speed / dist
     return np.array((dx * k, dy * k)), dist / speed
-
-
-def clip(x: float, lo: float, hi: float) -> float:
-    """``np.clip(x, lo, hi)`` of one float, by numpy's rule (signed zeros included)."""
-    x = lo if x < lo else x  # equal values keep x, as numpy does
-    return hi if x > hi else x
 
 
 def random_waypoint_pause(rng: np.random.Generator, pause_max_s: float) -> float:
