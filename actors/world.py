@@ -8,6 +8,7 @@ devices being added change the answer at a given instant.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import networkx as nx
@@ -102,7 +103,7 @@ class World:
         self._d2_key: tuple[float, int] | None = None
         self._d2 = np.zeros((0, 0))
         self._sensed: np.ndarray | None = None
-        self._graph_key: tuple[float, int] | None = None
+        self._graph_key: tuple | None = None
         self._graph: nx.Graph | None = None
         self._links: np.ndarray | None = None
         self._neighbours: dict[int, list[int]] = {}
@@ -313,11 +314,13 @@ class World:
     def _neighbour_links(self) -> np.ndarray:
         """(N, N) bool: flying UAVs within broadcast range of each other now; cached per
         (instant, membership version)."""
-        key = (self.env.now, self.version)
+        range_m = self.channel.p.range_m  # an event may retune it
+        # Within an infinite range the links change only with who is flying.
+        key = (self.env.now if range_m != math.inf else None, self.version, range_m)
         if key != self._graph_key:
             self._graph_key = key
-            d2 = self._pair_d2()
-            links = (d2 <= self.channel.p.range_m**2) & self.active[:, None] & self.active[None, :] & self.others
+            flying = self.active[:, None] & self.active[None, :] & self.others
+            links = flying if range_m == math.inf else (self._pair_d2() <= range_m**2) & flying
             if self._links is None or not np.array_equal(links, self._links):
                 self._links, self._graph, self._neighbours = links, None, {}
         return self._links
