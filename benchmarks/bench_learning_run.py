@@ -17,7 +17,7 @@ import argparse
 import resource
 import time
 
-from bench_decisions import PAPER, scale_overrides
+from bench_decisions import PAPER, ROOT, scale_overrides
 
 from uavbs_des.models.config import load_scenario
 from uavbs_des.run import make_policies, run_episode
@@ -34,7 +34,7 @@ def main() -> None:
     args = ap.parse_args()
     overrides = [f"learning.episodes={args.episodes}", "learning.eval_episodes=1"]
     overrides += scale_overrides(args.uavs, args.devices, args.steps, args.state == "locality") + args.set
-    s = load_scenario(str(PAPER), overrides)
+    s = load_scenario(str(ROOT / PAPER), overrides)
     policies = make_policies(s, s["seed"])
     goal = s["learning.goal"]
     print(
