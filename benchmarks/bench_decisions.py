@@ -363,7 +363,7 @@ def tight_loop(scenario) -> dict:
 SHARED_CALLS = (
     ("uavbs_des.models.qlearning", "DQLSIPolicy", "act"),
     ("uavbs_des.models.qlearning", "DQLSIPolicy", "learn"),
-    ("uavbs_des.models.channel", None, "associate"),
+    ("uavbs_des.models.channel", None, "serve"),  # the association: associate() calls it too
     ("uavbs_des.models.channel", None, "area_covered_km2"),
     ("uavbs_des.models.metrics", None, "connected_fraction"),
     ("uavbs_des.models.metrics", None, "jain_fairness"),

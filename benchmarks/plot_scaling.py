@@ -26,6 +26,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--baseline-label", default="@baseline", help="the baseline tree's name in the legend (@85ac1dd)")
     args = ap.parse_args()
     cases = sorted((json.loads(p.read_text()) for p in args.results), key=lambda c: c["uavs"] * c["devices"])
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
@@ -38,7 +39,8 @@ def main() -> None:
                 xs.append(c["uavs"] * c["devices"])
                 ys.append(1e6 * best["cpu_s"] / best["decisions"])
         if xs:
-            ax.plot(xs, ys, fmt, color=colour, label=variant, markersize=6)
+            label = variant.replace("@baseline", args.baseline_label)
+            ax.plot(xs, ys, fmt, color=colour, label=label, markersize=6)
     des = [c for c in cases if c["runs"].get("des")]
     if des:
         pts = []
@@ -48,8 +50,10 @@ def main() -> None:
             pts.append((x, 1e6 * best["cpu_s"] / best["decisions"]))
             y = 1e6 * (best["cpu_s"] - best["setup_cpu_s"]) / best["decisions"]
             ax.plot([x], [y], "o", mfc="none", color="C0", markersize=7)
+            first = len(pts) == 1  # the smallest case sits at the left edge: its label goes right
+            where = {"xytext": (6, 8), "ha": "left"} if first else {"xytext": (-6, 8), "ha": "right"}
             ax.annotate(f"{c['uavs']} x {c['devices']:,}", (x, pts[-1][1]), textcoords="offset points",
-                        xytext=(-6, 8), fontsize=7, color="0.3", ha="right")  # fmt: skip
+                        fontsize=7, color="0.3", **where)  # fmt: skip
         ax.plot([], [], "o", mfc="none", color="C0", label="des, episode setup excluded")
         (x0, y0), x1 = pts[0], pts[-1][0]  # slope 1 from the smallest case: linear in N x M
         ax.plot([x0, x1], [y0, y0 * x1 / x0], color="0.6", lw=0.8, label="slope 1 (linear in N x M)")
