@@ -1,12 +1,12 @@
-"""Ground devices: static ones, and mobile ones moved by SimPy processes that wake once per leg.
+"""Ground devices: static ones, and mobile ones moved by a SimPy timeout per leg.
 
 All devices live in shared numpy arrays (leg start position, velocity, start time), so the
 positions of every device at any instant come from one vectorised call
 (:func:`uavbs_des.models.mobility.positions_at`); no device costs an event per time step. The
 legs come from the devices' mobility model (:mod:`uavbs_des.models.mobility`), which this module
-only drives: a grouped model (random walk: its legs all last ``leg_s``) gets one process for
-every batch of devices added together, each drawing from its own stream; any other (random
-waypoint: legs of their own lengths) a process per device. The devices of a reflecting model
+only drives: a grouped model (random walk: its legs all last ``leg_s``) gets one chain of
+timeouts for every batch of devices added together, each drawing from its own stream; any
+other (random waypoint: legs of their own lengths) a chain per device. The devices of a reflecting model
 (random walk) are folded into the area in closed form
 (:func:`uavbs_des.models.mobility.reflected_positions`).
 """

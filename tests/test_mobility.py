@@ -429,7 +429,7 @@ def test_the_field_drives_random_waypoint_from_a_family_with_the_streams_draws()
     assert len(records[0]) > 25 * 10 and records[0] == records[1]
 
 
-def test_the_field_drives_random_walk_as_one_process_per_batch():
+def test_the_field_drives_random_walk_one_batch_at_a_time():
     env = simpy.Environment()
     field = RecordingField(env, 1000.0, 1000.0)
     model = mob.make_mobility(defaults().with_overrides({"devices.leg_s": 7.0}))

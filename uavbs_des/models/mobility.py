@@ -9,9 +9,9 @@ A mobility model is a subclass of :class:`MobilityModel` registered by name with
 declares its parameters (:attr:`MobilityModel.params`: scenario keys ``devices.<name>``, checked by
 the scenario loader like the keys of the schema) and yields its legs, pure numpy and no SimPy:
 
-* a *grouped* model (:attr:`MobilityModel.grouped`) drives a whole batch of devices from one
-  process: every device starts a new leg at the same instants (:meth:`MobilityModel.group_legs`);
-* any other model has one process per device (:meth:`MobilityModel.device_legs`).
+* a *grouped* model (:attr:`MobilityModel.grouped`) drives a whole batch of devices at once:
+  every device starts a new leg at the same instants (:meth:`MobilityModel.group_legs`);
+* any other model has legs per device (:meth:`MobilityModel.device_legs`).
 
 The built-in models, after Camp, Boleng & Davies (2002):
 
@@ -124,7 +124,7 @@ class MobilityModel:
     """Base class of mobility models.
 
     Subclasses set :attr:`params`, :attr:`grouped` and :attr:`reflecting` and implement
-    :meth:`group_legs` (grouped) or :meth:`device_legs` (one process per device);
+    :meth:`group_legs` (grouped) or :meth:`device_legs` (legs per device);
     :func:`register_mobility` gives them their name. An instance holds its parameters as
     attributes (``self.leg_s`` for the key ``devices.leg_s``) and the area.
 
@@ -137,8 +137,8 @@ class MobilityModel:
         params: Its parameters: name -> :class:`~uavbs_des.models.checks.Param`; each is the
             scenario key ``devices.<name>``. Models may share a parameter (the built-ins share
             the speed range) if they declare the same :class:`Param`.
-        grouped: One process drives a batch of devices added together (their legs all end at
-            the same instants), as :meth:`group_legs`; else one process per device.
+        grouped: One chain of legs drives a batch of devices added together (their legs all end at
+            the same instants), as :meth:`group_legs`; else legs per device.
         reflecting: The positions are the straight legs folded into the area in closed form
             (:func:`reflected_positions`), so the model may ignore the border; else its legs
             must stay inside the area.
