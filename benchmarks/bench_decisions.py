@@ -4,7 +4,7 @@ beside a plain synchronous loop, at the paper's size and at swarm sizes.
     python benchmarks/bench_decisions.py [--case paper|50x10k|200x100k|1000x1M]
                                          [--episodes E] [--steps S] [--repeat K]
                                          [--plain | --no-plain] [--tight] [--shared]
-                                         [--baseline-tree DIR]
+                                         [--baseline-tree DIR] [--set KEY=VALUE ...]
                                          [--uavs N] [--devices M]
 
 Cases (each one command that prints a table):
@@ -507,6 +507,13 @@ def main() -> None:
         default="grid",
         help="swarm cases: UAVs start on a grid over the area, or spread on the southern border",
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a scenario override for every variant (repeatable), e.g. learning.goal='\"none\"'",
+    )
     ap.add_argument("--json", type=Path, help="also write the case and every timing to this JSON file")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -537,6 +544,9 @@ def main() -> None:
             f"{n} UAVs x {m} devices ({m - m // 2} mobile) on {side:.1f} km x {side:.1f} km, "
             f"{episodes} learning + 1 evaluation episodes of {steps} steps, {args.state} state, {args.start} start"
         )
+    overrides += args.set
+    if args.set:
+        what += f", {' '.join(args.set)}"
     trees = [("", ROOT)] + ([(" @baseline", args.baseline_tree.resolve())] if args.baseline_tree else [])
     kinds = ["des"] + ["plain"] * plain + ["tight"] * args.tight
     variants = [(f"{v}{suffix}", tree, v) for suffix, tree in trees for v in kinds]

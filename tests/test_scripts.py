@@ -90,9 +90,12 @@ def test_benchmarks_run(tmp_path: Path):
     for case in ("50x10k", "200x100k", "1000x1M"):
         tiny = ["--case", case, "--uavs", "5", "--devices", "400", "--steps", "3", "--repeat", "1"]
         extra = ["--plain", "--baseline-tree", str(ROOT)] if case == "200x100k" else ["--no-plain"]
+        if case == "1000x1M":  # an override for every variant: the agents' episodes are not cut short
+            extra += ["--set", 'learning.goal="none"']
         proc = run_script(bench, *tiny, *extra, cwd=tmp_path)
         rows = [line for line in proc.stdout.splitlines() if line.startswith("| des") or line.startswith("| plain")]
         assert f"case {case}: 5 UAVs x 400 devices (200 mobile)" in proc.stdout, proc.stdout
+        assert ('learning.goal="none"' in proc.stdout) == (case == "1000x1M"), proc.stdout
         assert len(rows) == (4 if case == "200x100k" else 1), proc.stdout
         # 5 agents x 3 steps x (1 learning + 1 evaluation episode)
         assert all(line.split("|")[2].strip() == "30" for line in rows), proc.stdout
