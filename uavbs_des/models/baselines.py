@@ -105,11 +105,8 @@ def step_toward(
     box = [(float(lo), float(hi)) for lo, hi in zip(lower_m, upper_m, strict=True)]
     best, best_d = 0, math.inf
     for a, unit in enumerate(_UNITS):
-        d2 = 0.0
-        for k in range(3):
-            e = clip(p[k] + unit[k] * steps[k], *box[k]) - t[k]
-            d2 = d2 + e * e if k else e * e  # the three squares summed in order, as numpy does
-        d = math.sqrt(d2)
+        ex, ey, eh = (clip(p[k] + unit[k] * steps[k], *box[k]) - t[k] for k in range(3))
+        d = math.sqrt(ex * ex + ey * ey + eh * eh)  # the squares summed in order, as numpy does
         if d < best_d:  # the first of equal distances, as argmin
             best, best_d = a, d
     here = math.dist(position_m, target_m)

@@ -56,17 +56,22 @@ def received_power(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParam
     return _received_power_into(ground_xy[:, 0], ground_xy[:, 1], uav_xyz, radio)
 
 
-def _received_power_into(gx: np.ndarray, gy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams) -> np.ndarray:
-    """:func:`received_power` of the points (gx, gy), in place in one (M, N) buffer.
+def _received_power_into(
+    gx: np.ndarray, gy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams, by_uav: bool = False
+) -> np.ndarray:
+    """:func:`received_power` of the points (gx, gy), in place in one (M, N) buffer, or (N, M)
+    with ``by_uav``.
 
-    The same operations in the same order as ``gain / (dx^2 + dy^2 + h^2)``, so the same bits.
+    The same operations in the same order as ``gain / (dx^2 + dy^2 + h^2)``, so the same bits
+    in either layout ((u - g)^2 is (g - u)^2 exactly).
     """
-    d2 = np.subtract.outer(gx, uav_xyz[:, 0])
+    ux, uy, h2 = uav_xyz[:, 0], uav_xyz[:, 1], uav_xyz[:, 2] ** 2
+    d2 = np.subtract.outer(ux, gx) if by_uav else np.subtract.outer(gx, ux)
     np.multiply(d2, d2, out=d2)
-    dy = np.subtract.outer(gy, uav_xyz[:, 1])
+    dy = np.subtract.outer(uy, gy) if by_uav else np.subtract.outer(gy, uy)
     np.multiply(dy, dy, out=dy)
     d2 += dy
-    d2 += uav_xyz[:, 2] ** 2
+    d2 += h2[:, None] if by_uav else h2
     half = radio.path_loss_exponent / 2.0
     # d^-alpha = (d^2)^-(alpha/2); alpha = 2 (free space) is the common case and a division.
     if half == 1.0:
@@ -175,22 +180,11 @@ def _best_of_few(
 
     The same numbers, bit for bit, on the transposed (N, M) array: one pass per UAV over
     contiguous rows instead of a reduction over rows of N entries, a third faster at the
-    paper's 4 UAVs. (u - g)^2 is (g - u)^2 exactly; the strongest signal is kept by strict
-    comparison, so ties go to the lower index as with argmax; the total adds the UAVs in
-    index order, as numpy's sum does for fewer than 8 terms (tests/test_channel.py pins it).
+    paper's 4 UAVs. The strongest signal is kept by strict comparison, so ties go to the lower
+    index as with argmax; the total adds the UAVs in index order, as numpy's sum does for fewer
+    than 8 terms (tests/test_channel.py pins it).
     """
-    d2 = uav_xyz[:, 0:1] - gx
-    np.multiply(d2, d2, out=d2)
-    dy = uav_xyz[:, 1:2] - gy
-    np.multiply(dy, dy, out=dy)
-    d2 += dy
-    d2 += uav_xyz[:, 2:3] ** 2
-    half = radio.path_loss_exponent / 2.0
-    if half == 1.0:
-        rx = np.divide(radio.gain_w, d2, out=d2)
-    else:
-        np.power(d2, -half, out=d2)
-        rx = np.multiply(radio.gain_w, d2, out=d2)
+    rx = _received_power_into(gx, gy, uav_xyz, radio, by_uav=True)
     best[:] = 0
     strongest = rx[0].copy()
     total = rx[0].copy()

@@ -59,6 +59,12 @@ def flying_scores(distances_m: np.ndarray, scores: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(distances_m), np.nan, scores)
 
 
+#: Neighbours up to which :func:`flying_total` and :func:`comparable_local_totals` loop in Python
+#: (numpy's fixed cost per call is larger); beyond, numpy's loops are faster (7 us against 18 at
+#: 199 neighbours).
+_FEW = 32
+
+
 def flying_total(distances_m: np.ndarray, scores: np.ndarray) -> float:
     """The sum of the neighbour scores held that still count (:func:`flying_scores`, NaNs
     skipped): ``np.nansum(flying_scores(...))``, the same value for scores that are counts
@@ -96,11 +102,6 @@ def comparable_local_totals(prev: Observation, now: Observation) -> tuple[float,
     b = flying_scores(now.neighbour_distances_m, now.neighbour_scores)
     both = ~np.isnan(a) & ~np.isnan(b)
     return float(now.score) + float(b[both].sum()), float(prev.score) + float(a[both].sum())
-
-
-#: Neighbours up to which :func:`comparable_local_totals` loops in Python (numpy's fixed cost
-#: per call is larger); beyond, numpy's loops are faster (7 us against 18 at 199 neighbours).
-_FEW = 32
 
 
 # --- the strategy and its registry -----------------------------------------------------------

@@ -174,9 +174,9 @@ def _index_words(indices) -> np.ndarray:
     """The index words of a family as a (K,) uint32 array, checked as :func:`_key_words`
     checks one key part (ints in [0, 2**32), no bools)."""
     values = list(indices)
-    if any(isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) for i in values):
-        bad = next(i for i in values if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)))
-        raise TypeError(f"stream key parts are int or str, got {bad!r}")
+    for i in values:
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
+            raise TypeError(f"stream key parts are int or str, got {i!r}")
     try:
         out = np.array(values, dtype=np.int64) if values else np.zeros(0, dtype=np.int64)
     except OverflowError:
