@@ -420,19 +420,25 @@ def child(spec: dict) -> dict:
 # --- the parent: interleaved timings and the table -----------------------------------------
 
 
-def run_child(tree: Path, variant: str, overrides: list[str], base: str, shared: bool = False) -> dict:
+def in_fresh_process(script: str, tree: Path, spec: dict, what: str) -> dict:
+    """Run ``script --child SPEC`` in a fresh Python process with ``tree`` first on its path
+    (so it times that checkout) and return the JSON of its last line of output."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    spec = json.dumps({"variant": variant, "overrides": overrides, "scenario": base, "shared": shared})
     proc = subprocess.run(
-        [sys.executable, str(Path(__file__).resolve()), "--child", spec],
+        [sys.executable, str(Path(script).resolve()), "--child", json.dumps(spec)],
         capture_output=True,
         text=True,
         env=env,
         cwd=tree,
     )
     if proc.returncode != 0:
-        raise SystemExit(f"error: the {variant} run from {tree} failed:\n{proc.stderr[-3000:]}")
+        raise SystemExit(f"error: the {what} from {tree} failed:\n{proc.stderr[-3000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def run_child(tree: Path, variant: str, overrides: list[str], base: str, shared: bool = False) -> dict:
+    spec = {"variant": variant, "overrides": overrides, "scenario": base, "shared": shared}
+    return in_fresh_process(__file__, tree, spec, f"{variant} run")
 
 
 def table(results: dict[str, list[dict]]) -> str:

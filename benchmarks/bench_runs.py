@@ -18,12 +18,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_decisions import in_fresh_process
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_METHODS = "dqlsi,cql,cql_centroid,es"
@@ -49,17 +48,7 @@ def child(spec: dict) -> dict:
 
 
 def run_child(tree: Path, spec: dict) -> float:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    proc = subprocess.run(
-        [sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(spec)],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=tree,
-    )
-    if proc.returncode != 0:
-        raise SystemExit(f"error: the run {spec} from {tree} failed:\n{proc.stderr[-3000:]}")
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out = in_fresh_process(__file__, tree, spec, f"run {spec}")
     if out["status"]:
         raise SystemExit(f"error: the run {spec} from {tree} exited with status {out['status']}")
     return out["cpu_s"]
