@@ -451,6 +451,12 @@ def run_dqlsi(
 # --- outputs -------------------------------------------------------------------------------------
 
 
+def method_label(method: str, reward: str) -> str:
+    """The method's name in curves.csv: ``ippo`` with Eq. 8, ``ippo+level`` with the level
+    reward; DQLSI always learns with Eq. 8 (its paper's reward)."""
+    return method if method == "dqlsi" or reward == "eq8" else f"{method}+{reward}"
+
+
 def run_key(row: dict[str, Any]) -> tuple[str, int, str, str]:
     """(scenario, seed, method, layout) of a curve row."""
     return row["scenario"], int(row["seed"]), row["method"], row["layout"]
@@ -651,17 +657,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     done = {run_key(r) for r in rows}
     with tempfile.TemporaryDirectory(dir=args.out) as tmp:
         for scenario, seed, method in itertools.product(args.scenarios, args.seeds, args.methods):
-            if (scenario, seed, method, args.layout) in done:
+            label = method_label(method, args.reward)
+            if (scenario, seed, label, args.layout) in done:
                 continue
             if method == "dqlsi":
                 rows += run_dqlsi(scenario, seed, args.dqlsi_episodes, args.set, Path(tmp), sizes.eval_episodes, fresh)
             else:
                 marl = common | {"learning.reward": args.reward}
-                rows += run_marl(method, scenario, seed, args.budget, sizes, marl, Path(tmp), fresh)
+                run = run_marl(method, scenario, seed, args.budget, sizes, marl, Path(tmp), fresh)
+                rows += [r | {"method": label} for r in run]
             ev = next(r for r in reversed(rows) if r["kind"] == "eval")
             sampled = [r for r in rows[-2:] if r["kind"] == "eval_sampled"]
             print(
-                f"{scenario} seed {seed} {method}: {ev['decisions']} decisions, {ev['cpu_s']:.1f} CPU s; "
+                f"{scenario} seed {seed} {label}: {ev['decisions']} decisions, {ev['cpu_s']:.1f} CPU s; "
                 f"greedy: connected {ev['placement_connected_fraction']:.3f} at placement, "
                 f"{ev['placement_energy_kj']:.1f} kJ"
                 + (f"; sampled: {sampled[0]['placement_connected_fraction']:.3f}" if sampled else ""),
