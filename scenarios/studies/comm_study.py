@@ -44,6 +44,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -329,11 +330,17 @@ def _toml_value(v: Any) -> str:
 
 
 def sweep_text(
-    setting: Setting, cells: list[Cell], seeds: int | tuple[int, ...], extra: dict[str, Any], quick: bool
+    setting: Setting,
+    cells: list[Cell],
+    seeds: int | tuple[int, ...],
+    extra: dict[str, Any],
+    quick: bool,
+    folder: Path,
 ) -> str:
-    """The sweep file of one setting (points in the order of ``cells``; ``seeds``: a count n for
-    0..n-1, or the seeds)."""
-    scenario = (HERE / setting.scenario).resolve().as_posix()
+    """The sweep file of one setting, to be written in ``folder`` (points in the order of
+    ``cells``; ``seeds``: a count n for 0..n-1, or the seeds). Its scenario path is relative to
+    ``folder`` (a sweep reads it so): a checkout moved with its runs folder still resumes."""
+    scenario = Path(os.path.relpath((HERE / setting.scenario).resolve(), Path(folder).resolve())).as_posix()
     lines = [
         f"# Written by scenarios/studies/comm_study.py{' --quick' if quick else ''}: the setting {setting.key}",
         f"# ({setting.title}). Runs with: uavbs-des sweep THIS_FILE --out THIS_FOLDER [--scheduler ...]",
@@ -735,7 +742,7 @@ def confirm(out: Path, extra: dict[str, Any], workers: int | None, scheduler: st
         for key, cells in again.cells.items():
             folder = out / "confirm" / key
             folder.mkdir(parents=True, exist_ok=True)
-            write_atomic(folder / "sweep.toml", sweep_text(setting_of(key), cells, CONFIRM_SEEDS, extra, False))
+            write_atomic(folder / "sweep.toml", sweep_text(setting_of(key), cells, CONFIRM_SEEDS, extra, False, folder))
             try:
                 rep = run_sweep(load_sweep(folder / "sweep.toml"), folder, workers=workers, scheduler=scheduler)
             except ScenarioError as e:
@@ -908,7 +915,7 @@ def main(argv: list[str] | None = None) -> int:
         for key, cells in p.cells.items():
             folder = out / key
             folder.mkdir(parents=True, exist_ok=True)
-            write_atomic(folder / "sweep.toml", sweep_text(setting_of(key), cells, seeds, extra, args.quick))
+            write_atomic(folder / "sweep.toml", sweep_text(setting_of(key), cells, seeds, extra, args.quick, folder))
             try:
                 sweep = load_sweep(folder / "sweep.toml")
                 rep = run_sweep(sweep, folder, workers=args.workers, scheduler=args.scheduler)

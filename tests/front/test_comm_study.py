@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -95,6 +96,22 @@ def test_the_quick_run_is_the_full_studys_cells_less_the_scale_series(study):
     assert [c.name for c in quick.cells["n16"]] == ["genie", "none"]
     for key in set(quick.cells) - {"n16"}:
         assert [c.overrides for c in quick.cells[key]] == [c.overrides for c in full.cells[key]], key
+
+
+def test_a_sweep_file_names_its_scenario_relative_to_itself_so_a_moved_tree_resumes(tmp_path: Path, study, monkeypatch):
+    # A copy of the scenarios with a runs folder beside them; the sweep file is written there,
+    # then the whole tree moves: the sweep reads the moved tree's scenario, with the same points.
+    shutil.copytree(ROOT / "scenarios", tmp_path / "a" / "scenarios")
+    monkeypatch.setattr(study, "HERE", tmp_path / "a" / "scenarios" / "studies")
+    setting, cells = study.setting_of("paper"), study.plan(quick=True).cells["paper"][:2]
+    runs = tmp_path / "a" / "runs" / "paper"
+    runs.mkdir(parents=True)
+    (runs / "sweep.toml").write_text(study.sweep_text(setting, cells, 2, {}, True, runs))
+    before = study.load_sweep(runs / "sweep.toml")
+    (tmp_path / "a").rename(tmp_path / "b")
+    after = study.load_sweep(tmp_path / "b" / "runs" / "paper" / "sweep.toml")
+    assert [p.id for p in after.points] == [p.id for p in before.points] and len(after.points) == 2
+    assert Path(after.base.source).resolve().is_relative_to(tmp_path / "b"), after.base.source
 
 
 def test_the_confirmation_reads_fresh_seeds_against_the_study_and_pools_both(study):
