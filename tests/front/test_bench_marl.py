@@ -125,3 +125,22 @@ def test_the_summary_reads_the_greedy_runs_against_dqlsis_seed_by_seed_and_finds
     assert dq.startswith("| paper/static | dqlsi | 2 | 0.750 +- 0.635 |  |  |")  # 12.706 x 0.0707 / sqrt 2
     # greedy - DQLSI by seed: +5 and +10 points: +7.5, half-width 12.706 x 3.536 / sqrt 2 = 31.8
     assert "| 2 | 0.825 +- 0.318 | +7.5 +- 31.8 | 0.900 +- 0.000 | 10.0 +- 0.0 | 0.800 +- 0.000 | 720 | 8.0 |" in mappo
+
+
+def test_a_reward_other_than_eq8_names_the_method_and_is_read_against_dqlsi():
+    pytest.importorskip("scipy")
+    bench = load_script()
+    assert [bench.method_label(m, r) for m, r in (("ippo", "eq8"), ("ippo", "team"), ("dqlsi", "level"))] == [
+        "ippo",
+        "ippo+team",
+        "dqlsi",  # DQLSI learns with Eq. 8 whatever the MARL runs use
+    ]
+    base = {"scenario": "paper/static", "layout": "fixed", "point": 0, "agent_steps": 100, "decisions": 90,
+            "cpu_s": 1.0, "episodes": 1, "placed": 1, "placement_energy_kj": 10.0}  # fmt: skip
+    rows = [
+        base | {"method": m, "seed": s, "kind": k, "placement_connected_fraction": y}
+        for m, s, y in (("dqlsi", 0, 0.8), ("dqlsi", 1, 0.7), ("ippo+team", 0, 0.9), ("ippo+team", 1, 0.9))
+        for k in ("train", "eval")
+    ]
+    line = next(x for x in bench.summary_markdown(rows).splitlines() if "| ippo+team |" in x)
+    assert "| 2 | 0.900 +- 0.000 | +15.0 +- 63.5 |" in line  # +10, +20 points: 12.706 x 7.071 / sqrt 2
