@@ -123,6 +123,8 @@ def test_benchmarks_run(tmp_path: Path):
     proc = run_script(str(ROOT / "benchmarks/bench_runs.py"), "--methods", "dqlsi", "--scenarios", "paper/static",
                       "--seeds", "1", "--episodes", "1", "--baseline-tree", str(ROOT), cwd=tmp_path)  # fmt: skip
     assert "| dqlsi | paper/static |" in proc.stdout and "all: " in proc.stdout, proc.stdout
+    proc = run_script(str(ROOT / "benchmarks/bench_batching.py"), "--uavs", "4", "16", "--repeat", "1", cwd=tmp_path)
+    assert proc.stdout.count("| flight |") == 2 and proc.stdout.count("| local total |") == 2, proc.stdout
     gif = tmp_path / "a.gif"
     run_script(str(ROOT / "benchmarks/bench_animate.py"), "--frames", "20", "--out", str(gif), cwd=tmp_path)
     assert gif.stat().st_size > 1000
