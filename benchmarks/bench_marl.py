@@ -28,7 +28,8 @@ its greedy evaluation run on that layout. ``--layout fresh`` draws new devices i
 its evaluation then run their own seeds' layouts, so the evaluation is on unseen layouts.
 
 Writes OUT/curves.csv (one row per training batch of a MARL method, one per episode of DQLSI,
-plus the greedy evaluation rows) and OUT/bench_marl.png, both atomically. ``--budget`` is in
+plus the greedy evaluation rows) and OUT/bench_marl.png, both atomically. A MARL run with a
+``--reward`` other than Eq. 8 is named for it there (``ippo+level``), beside the Eq. 8 runs. ``--budget`` is in
 agent steps (env steps x UAV slots); the decisions axis counts only the steps of UAVs flying
 and deciding. Seeding: the same seed gives the same curve (torch, numpy and every env copy are
 seeded from it; one torch thread).
