@@ -626,7 +626,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--methods", nargs="+", choices=(*METHODS, "dqlsi"), default=["mappo", "ippo", "dqlsi"])
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    ap.add_argument("--budget", type=int, default=2_000_000, help="agent steps per MARL run (env steps x UAV slots)")
+    ap.add_argument(
+        "--budget", type=int, default=300_000, help="agent steps per MARL run (env steps x UAV slots): the benchmark's"
+    )
     ap.add_argument("--dqlsi-episodes", type=int, default=100, help="DQLSI's learning episodes")
     ap.add_argument(
         "--layout",
