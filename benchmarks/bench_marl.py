@@ -28,7 +28,8 @@ its greedy evaluation run on that layout. ``--layout fresh`` draws new devices i
 its evaluation then run their own seeds' layouts, so the evaluation is on unseen layouts.
 
 Writes OUT/curves.csv (one row per training batch of a MARL method, one per episode of DQLSI,
-plus the greedy evaluation rows) and OUT/bench_marl.png, both atomically. A MARL run with a
+plus the greedy evaluation rows), OUT/summary.md (the table), OUT/bench_marl.png (the curves) and
+OUT/bench_marl_paired.png (each method minus DQLSI, seed by seed), all atomically. A MARL run with a
 ``--reward`` other than Eq. 8 is named for it there (``ippo+level``), beside the Eq. 8 runs. ``--budget`` is in
 agent steps (env steps x UAV slots); the decisions axis counts only the steps of UAVs flying
 and deciding. Seeding: the same seed gives the same curve (torch, numpy and every env copy are
@@ -505,18 +506,41 @@ def plateau(train: Sequence[dict[str, Any]], window: int) -> tuple[float, int, f
     return level, int(train[i]["decisions"]), float(train[i]["cpu_s"])
 
 
-def mean_ci(x: Sequence[float], digits: int = 3, signed: bool = False) -> str:
-    """'mean +- 95 % Student-t half-width' over the finite values (scipy's t)."""
+def t_interval(x: Sequence[float]) -> tuple[float, float, int]:
+    """(mean, 95 % Student-t half-width, count) over the finite values (scipy's t); the
+    half-width is NaN below two values."""
     from scipy import stats
 
     v = np.array([a for a in x if math.isfinite(a)], dtype=float)
+    if len(v) < 2:
+        return (float(v.mean()) if len(v) else math.nan), math.nan, len(v)
+    return float(v.mean()), float(stats.t.ppf(0.975, len(v) - 1)) * float(v.std(ddof=1)) / math.sqrt(len(v)), len(v)
+
+
+def mean_ci(x: Sequence[float], digits: int = 3, signed: bool = False) -> str:
+    """'mean +- 95 % Student-t half-width' over the finite values."""
+    mean, h, n = t_interval(x)
     sign = "+" if signed else ""
-    if len(v) == 0:
+    if n == 0:
         return "n/a"
-    if len(v) == 1:
-        return f"{v[0]:{sign}.{digits}f}"
-    h = float(stats.t.ppf(0.975, len(v) - 1)) * float(v.std(ddof=1)) / math.sqrt(len(v))
-    return f"{v.mean():{sign}.{digits}f} +- {h:.{digits}f}"
+    if n == 1:
+        return f"{mean:{sign}.{digits}f}"
+    return f"{mean:{sign}.{digits}f} +- {h:.{digits}f}"
+
+
+def paired_points(rows: Sequence[dict[str, Any]], scenario: str, method: str, kind: str = "eval") -> dict[int, float]:
+    """Per seed of ``method`` on ``scenario``: its ``kind`` evaluation (``eval``: greedy,
+    ``eval_sampled``) minus DQLSI's greedy one on the same seed, in points of connected
+    fraction at placement; seeds without a DQLSI run are left out."""
+    con = "placement_connected_fraction"
+    base = {
+        r["seed"]: r[con] for r in rows if r["scenario"] == scenario and r["method"] == "dqlsi" and r["kind"] == "eval"
+    }
+    return {
+        r["seed"]: 100 * (r[con] - base[r["seed"]])
+        for r in rows
+        if r["scenario"] == scenario and r["method"] == method and r["kind"] == kind and r["seed"] in base
+    }
 
 
 def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
@@ -538,12 +562,11 @@ def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
         def pick(method: str, kind: str, here: list[dict[str, Any]] = here) -> dict[int, dict[str, Any]]:
             return {r["seed"]: r for r in here if r["method"] == method and r["kind"] == kind}
 
-        base = pick("dqlsi", "eval")
         for m in sorted({r["method"] for r in here}, key=lambda m: (m != "dqlsi", m)):
             ev, sampled = pick(m, "eval"), pick(m, "eval_sampled")
             seeds = sorted(ev)
             con = "placement_connected_fraction"
-            diff = [100 * (ev[s][con] - base[s][con]) for s in seeds if s in base] if m != "dqlsi" else []
+            diff = [d for _, d in sorted(paired_points(here, scen, m).items())] if m != "dqlsi" else []
             train = [[r for r in here if r["method"] == m and r["seed"] == s and r["kind"] == "train"] for s in seeds]
             plats = [plateau(t, 5 if m == "dqlsi" else 3) for t in train]
             out.append(
@@ -621,6 +644,62 @@ def figure_png(rows: Sequence[dict[str, Any]]) -> bytes:
     return buf.getvalue()
 
 
+#: The margin of "within 2 points of DQLSI" (points of connected fraction at placement).
+MARGIN_POINTS = 2.0
+
+
+def paired_png(rows: Sequence[dict[str, Any]]) -> bytes:
+    """One panel per scenario: for each MARL method, its greedy (filled) and sampled (hollow)
+    evaluation minus DQLSI's greedy one, seed by seed (points), with the mean and its 95 %
+    Student-t interval (bars; the numbers under the method), against 0 and the margin
+    -MARGIN_POINTS. The y range is the seeds' (an interval of few seeds may run off it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenarios = sorted({r["scenario"] for r in rows})
+    methods = sorted({r["method"] for r in rows} - {"dqlsi"})
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = dict(zip(sorted({r["method"] for r in rows}), palette, strict=False))
+    width = 1.0 + 2.2 * max(1, len(methods)) * len(scenarios)
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(width, 5.0), squeeze=False, sharey=True)
+    lowest, highest = -MARGIN_POINTS, 0.0
+    for ax, scen in zip(axes[0], scenarios, strict=True):
+        ticks = []
+        for mi, m in enumerate(methods):
+            label = [m]
+            for ki, (kind, name) in enumerate((("eval", "greedy"), ("eval_sampled", "sampled"))):
+                v = np.array(list(paired_points(rows, scen, m, kind).values()))
+                if not len(v):
+                    continue
+                lowest, highest = min(lowest, float(v.min())), max(highest, float(v.max()))
+                x0 = mi + (ki - 0.5) * 0.4
+                spread = np.linspace(-0.1, 0.1, len(v)) if len(v) > 1 else np.zeros(1)
+                fill = colours[m] if kind == "eval" else "none"
+                ax.plot(x0 + spread, v, "o", ms=4.5, color=colours[m], mfc=fill, alpha=0.8)
+                mean, h, n = t_interval(v)
+                ax.errorbar(x0 + 0.16, mean, yerr=None if math.isnan(h) else h, fmt="_", ms=12, color="black",
+                            capsize=4, lw=1.4)  # fmt: skip
+                label.append(f"{name}: {mean:+.1f}" + ("" if math.isnan(h) else f" +- {h:.1f}") + f" ({n})")
+            ticks.append("\n".join(label))
+        ax.axhline(0.0, color="grey", lw=0.8)
+        ax.axhline(-MARGIN_POINTS, color="black", lw=0.8, ls="--")
+        ax.set_xticks(range(len(methods)), ticks, fontsize=8)
+        ax.set_xlim(-0.6, len(methods) - 0.4)
+        ax.set_title(scen, fontsize=10)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0, 0].set_ylim(lowest - 3.0, highest + 3.0)
+    axes[0, 0].set_ylabel("minus DQLSI on the same seed\n(points of connected fraction at placement)")
+    fig.text(0.5, 0.01, "filled: greedy (the declared evaluation); hollow: sampled actions; bars: mean and 95 % "
+             f"Student-t interval (seeds); dashed: -{MARGIN_POINTS:g} points", ha="center", fontsize=8)  # fmt: skip
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    plt.close(fig)
+    return buf.getvalue()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--methods", nargs="+", choices=(*METHODS, "dqlsi"), default=["mappo", "ippo", "dqlsi"])
@@ -680,8 +759,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
             write_atomic(args.out / "curves.csv", csv_text(rows))  # as it goes: a long run can be read
     write_atomic(args.out / "bench_marl.png", figure_png(rows))
+    write_atomic(args.out / "bench_marl_paired.png", paired_png(rows))
     write_atomic(args.out / "summary.md", summary_markdown(rows))
-    print(f"wrote {args.out / 'curves.csv'}, {args.out / 'summary.md'} and {args.out / 'bench_marl.png'}")
+    print(f"wrote {args.out / 'curves.csv'}, {args.out / 'summary.md'}, {args.out / 'bench_marl.png'} and "
+          f"{args.out / 'bench_marl_paired.png'}")  # fmt: skip
     return 0
 
 

@@ -92,6 +92,7 @@ def test_a_tiny_benchmark_runs_draws_and_repeats_its_curve(tmp_path: Path):
     assert {r["layout"] for r in rows} == {"fixed"}  # the default: the seed's devices, as DQLSI's
     png = tmp_path / "a" / "bench_marl.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert (tmp_path / "a" / "bench_marl_paired.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # The same seed gives the same curve (all but the CPU times).
     again = run(tmp_path / "b", "mappo")
 
@@ -144,3 +145,25 @@ def test_a_reward_other_than_eq8_names_the_method_and_is_read_against_dqlsi():
     ]
     line = next(x for x in bench.summary_markdown(rows).splitlines() if "| ippo+team |" in x)
     assert "| 2 | 0.900 +- 0.000 | +15.0 +- 63.5 |" in line  # +10, +20 points: 12.706 x 7.071 / sqrt 2
+
+
+def test_the_paired_differences_are_by_seed_and_drawn():
+    """paired_points: a method's evaluation minus DQLSI's greedy one on the same seed, in points,
+    seeds without a DQLSI run left out; paired_png draws them (a PNG) and t_interval is the
+    Student-t half-width the summary prints."""
+    pytest.importorskip("scipy")
+    bench = load_script()
+    base = {"scenario": "paper/static", "layout": "fixed", "point": 0, "agent_steps": 100, "decisions": 90,
+            "cpu_s": 1.0, "episodes": 1, "placed": 1, "placement_energy_kj": 10.0}  # fmt: skip
+    rows = [base | {"method": "dqlsi", "seed": s, "kind": "eval", "placement_connected_fraction": y}
+            for s, y in ((0, 0.80), (1, 0.70))]  # fmt: skip
+    runs = ((0, "eval", 0.85), (1, "eval", 0.60), (2, "eval", 0.99), (0, "eval_sampled", 0.90))
+    rows += [base | {"method": "ippo", "seed": s, "kind": k, "placement_connected_fraction": y} for s, k, y in runs]
+    greedy = bench.paired_points(rows, "paper/static", "ippo")
+    assert greedy.keys() == {0, 1}  # seed 2 has no DQLSI run to pair with
+    assert greedy[0] == pytest.approx(5.0) and greedy[1] == pytest.approx(-10.0)
+    assert bench.paired_points(rows, "paper/static", "ippo", "eval_sampled") == pytest.approx({0: 10.0})
+    mean, half, n = bench.t_interval(list(greedy.values()))
+    assert (mean, n) == (pytest.approx(-2.5), 2) and half == pytest.approx(12.706 * 10.607 / 2**0.5, rel=1e-3)
+    assert math.isnan(bench.t_interval([1.0])[1])
+    assert bench.paired_png(rows).startswith(b"\x89PNG")
