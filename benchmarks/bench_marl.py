@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import io
 import itertools
 import math
@@ -84,13 +85,12 @@ INFO_KEYS = ("flying",)
 OUTCOME_KEYS = ("episode_end", "placement_connected_fraction", "placement_energy_kj")
 
 
-def require_marl() -> None:
-    """Exit with one line if the extra is missing."""
-    try:
-        import benchmarl  # noqa: F401
-        import torchrl  # noqa: F401
-    except ImportError as e:
-        sys.exit(f"error: {e.name} is missing: pip install -e '.[marl]' (docs/ENV.md)")
+def require(*modules: str) -> None:
+    """Exit with one line and status 2, before any run, if a module of the extra is missing."""
+    for name in modules:
+        if importlib.util.find_spec(name) is None:
+            print(f"error: {name} is missing: pip install -e '.[marl]' (docs/ENV.md)", file=sys.stderr)
+            sys.exit(2)
 
 
 # --- the env for TorchRL ------------------------------------------------------------------------
@@ -723,8 +723,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny batches and runs: a smoke test, not a result")
     ap.add_argument("--resume", action="store_true", help="keep the runs already in OUT/curves.csv, run the others")
     args = ap.parse_args(argv)
-    if any(m in METHODS for m in args.methods):
-        require_marl()
+    # scipy for the summary's intervals, which every run ends with (DQLSI alone too)
+    require("scipy", *(("benchmarl", "torchrl") if any(m in METHODS for m in args.methods) else ()))
     from uavbs_des.models.config import parse_overrides
 
     common = parse_overrides(args.set)

@@ -167,3 +167,16 @@ def test_the_paired_differences_are_by_seed_and_drawn():
     assert (mean, n) == (pytest.approx(-2.5), 2) and half == pytest.approx(12.706 * 10.607 / 2**0.5, rel=1e-3)
     assert math.isnan(bench.t_interval([1.0])[1])
     assert bench.paired_png(rows).startswith(b"\x89PNG")
+
+
+def test_a_missing_module_of_the_extra_stops_the_script_before_any_run(tmp_path: Path, monkeypatch, capsys):
+    """One line naming the module and the extra, status 2, no output folder: checked before any
+    run, since every run ends with the summary (scipy) and a MARL run needs BenchMARL."""
+    bench = load_script()
+    real = bench.importlib.util.find_spec
+    monkeypatch.setattr(bench.importlib.util, "find_spec", lambda name: None if name == "scipy" else real(name))
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as stop:
+        bench.main(["--methods", "dqlsi", "--seeds", "0", "--out", str(out)])
+    assert stop.value.code == 2 and not out.exists()
+    assert capsys.readouterr().err.strip() == "error: scipy is missing: pip install -e '.[marl]' (docs/ENV.md)"
