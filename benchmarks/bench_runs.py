@@ -29,12 +29,24 @@ DEFAULT_METHODS = "dqlsi,cql,cql_centroid,es"
 DEFAULT_SCENARIOS = "paper/dynamic_even_rw,paper/dynamic_uneven_rwp"
 
 
+def baseline_actors(actors_dir: Path) -> list[str]:
+    """The modules of the baselines' actors in the tree whose ``actors/`` is ``actors_dir``:
+    ``actors.baselines`` (a package since 6d7362e) or ``actors.controller`` (before). Looked up
+    as files, so that a name the timed tree lacks is never imported from another checkout."""
+    return [m for m, path in (("actors.baselines", "baselines"), ("actors.controller", "controller.py"))
+            if (actors_dir / path).exists()]  # fmt: skip
+
+
 def child(spec: dict) -> dict:
     """One run in this process (its tree first on sys.path); CPU s past the imports."""
-    import actors.baselines  # noqa: F401  (imports are not timed)
-    import actors.world  # noqa: F401
+    import importlib
+
+    import actors.world  # noqa: F401  (imports are not timed)
     import uavbs_des.models.baselines  # noqa: F401
     from uavbs_des.cli import main
+
+    for module in baseline_actors(Path(actors.world.__file__).parent):
+        importlib.import_module(module)
 
     with contextlib.suppress(ImportError):  # without the baselines extra only DQLSI-like methods run
         import sklearn.cluster  # noqa: F401  (CQL's k-means imports it on first use)

@@ -130,6 +130,22 @@ def test_benchmarks_run(tmp_path: Path):
     assert gif.stat().st_size > 1000
 
 
+def test_bench_runs_times_an_old_tree_with_its_own_baselines_actors(tmp_path: Path, monkeypatch):
+    # --baseline-tree at a commit before actors/baselines/ (e.g. 53aa69e, issue 24's baseline):
+    # the child imported actors.baselines, found this checkout's package and failed in it.
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    spec = importlib.util.spec_from_file_location("bench_runs", ROOT / "benchmarks/bench_runs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    old, new = tmp_path / "old", tmp_path / "new"
+    (old).mkdir()
+    (old / "controller.py").write_text("")
+    (new / "baselines").mkdir(parents=True)
+    assert mod.baseline_actors(old) == ["actors.controller"]
+    assert mod.baseline_actors(new) == ["actors.baselines"]
+    assert mod.baseline_actors(ROOT / "actors") == ["actors.baselines"]
+
+
 def test_the_extension_examples_run_as_scripts(tmp_path: Path):
     # docs/EXTENDING.md's worked examples: importing the file registers the extension, and the
     # script compares it with the built-in on a tiny run (their models: test_mobility, test_reward).
