@@ -45,9 +45,10 @@ options, in a fresh process from the interpreter's start to its exit (imports, t
 check, the outputs written included); its CPU time, peak RSS and decisions (the ``steps`` of
 its ``episodes.csv``) are the ``cli`` variant's.
 
-``--baseline-tree DIR`` adds the same variants run from another checkout (e.g. the commit
-before the speed-ups, ``git archive 28f14b7 | tar -x -C DIR``), interleaved with this one,
-for before-and-after figures measured side by side.
+``--baseline-tree DIR`` adds the DES variants (``des``, ``cli``) run from another checkout (e.g.
+the commit before the speed-ups, ``git archive 28f14b7 | tar -x -C DIR``), interleaved with this
+one, for before-and-after figures measured side by side; the plain and tight loops, the
+references, run from this tree only.
 """
 
 from __future__ import annotations
@@ -621,7 +622,9 @@ def main() -> None:
         what += f", {' '.join(args.set)}"
     trees = [("", ROOT)] + ([(" @baseline", args.baseline_tree.resolve())] if args.baseline_tree else [])
     kinds = ["des"] * (args.via != "cli") + ["cli"] * (args.via != "api") + ["plain"] * plain + ["tight"] * args.tight
-    variants = [(f"{v}{suffix}", tree, v) for suffix, tree in trees for v in kinds]
+    # The plain and tight loops are this script's own code on this tree's models, the references
+    # of every ratio: timed from this tree only (a baseline tree may lack the modules they import).
+    variants = [(f"{v}{suffix}", tree, v) for suffix, tree in trees for v in kinds if not suffix or v in ("des", "cli")]
     print(f"case {args.case}: {what}; best of {args.repeat}, interleaved")
     results: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
     for _ in range(args.repeat):

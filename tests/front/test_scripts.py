@@ -98,7 +98,8 @@ def test_benchmarks_run(tmp_path: Path):
         rows = [line for line in proc.stdout.splitlines() if line.startswith("| des") or line.startswith("| plain")]
         assert f"case {case}: 5 UAVs x 400 devices (200 mobile)" in proc.stdout, proc.stdout
         assert ('learning.goal="none"' in proc.stdout) == (case == "1000x1M"), proc.stdout
-        assert len(rows) == (4 if case == "200x100k" else 1), proc.stdout
+        # des, plain and des @baseline: the plain loop (the reference) runs from this tree only
+        assert len(rows) == (3 if case == "200x100k" else 1) and "plain @baseline" not in proc.stdout, proc.stdout
         # 5 agents x 3 steps x (1 learning + 1 evaluation episode)
         assert all(line.split("|")[2].strip() == "30" for line in rows), proc.stdout
     # Through the command too: uavbs-des run makes the same decisions as the run API's loop.
