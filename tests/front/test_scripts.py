@@ -139,7 +139,7 @@ def test_bench_runs_times_an_old_tree_with_its_own_baselines_actors(tmp_path: Pa
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     old, new = tmp_path / "old", tmp_path / "new"
-    (old).mkdir()
+    old.mkdir()
     (old / "controller.py").write_text("")
     (new / "baselines").mkdir(parents=True)
     assert mod.baseline_actors(old) == ["actors.controller"]
