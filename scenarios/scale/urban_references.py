@@ -20,8 +20,8 @@ UAV can hold (2 restarts), IS (Mozaffari) solved once from the grid and a hill c
 devices served from k-means (1,500 evaluations at 16 UAVs, 1,000 at 64: a lower bound of what is
 reachable), free space and one channel against ``scale/nN_urban``.
 
-    python scenarios/scale/urban_references.py --learn scale/n16_hotspots --seeds 200 201 ... \
-        [--variants dqlsi is_mozaffari hold ...] [--out runs/issue36]
+    python scenarios/scale/urban_references.py --learn scale/n16_hotspots [...] --seeds 200 201 ... \
+        [--variants dqlsi is_mozaffari hold ...] [--out runs/issue36] [--figure PNG]
 
 The learners on a shipped setting (``scale/n16_hotspots``, ``n64_hotspots``, ``n16_urban_line``),
 on seeds no doc used before: each variant of :data:`VARIANTS` through ``uavbs-des run`` (one run at
@@ -127,13 +127,14 @@ VARIANTS = {
     "episodes_300": ["learning.episodes=300"],
 }
 #: The hill climb's budget of evaluations for --learn, per size (a lower bound of the reachable).
-LEARN_HILL_BUDGET = {16: 1500, 64: 1000}
+LEARN_HILL_BUDGET = {16: 1500, 64: 1000}  # each of the three climbs
 
 
 def seed_references(scenario: Path, seed: int) -> dict[str, float]:
     """The controller's references on the devices at t = 0 of ``scenario`` and ``seed``: its own
-    start, the grid, k-means over the altitudes, IS (Mozaffari) from the start, the hill climb from
-    k-means, and the interference-free ceiling of the hill climb's placement (fractions)."""
+    start, the grid, k-means over the altitudes, IS (Mozaffari) from the start, the best of three hill
+    climbs (from k-means, from IS and from the start), and the interference-free ceiling of the
+    climb's placement (fractions)."""
     p = load_scenario(scenario, [f"seed={seed}"]).params
     xy = np.vstack(initial_devices(p, seed))
     start = start_positions(p, seed)
@@ -145,12 +146,19 @@ def seed_references(scenario: Path, seed: int) -> dict[str, float]:
     lo = np.array([0.0, 0.0, u.altitude_min_m])
     hi = np.array([p.area.width_m, p.area.height_m, u.altitude_max_m])
     budget = LEARN_HILL_BUDGET.get(u.count, 1000)
-    hc = R.hill_climb(xy, km.positions_m, radio, lo, hi, vertical_step_m=u.vertical_step_m, max_evaluations=budget)
+    mz = R.mozaffari_placement(xy, start, radio, hs)
+    # The climb from each of k-means, IS (Mozaffari) and the start; the best is kept (from k-means
+    # alone, a seed's climb can end below what a learner places from the start).
+    climbs = [
+        R.hill_climb(xy, s, radio, lo, hi, vertical_step_m=u.vertical_step_m, max_evaluations=budget)
+        for s in (km.positions_m, mz.positions_m, start)
+    ]
+    hc = max(climbs, key=lambda c: c.fraction)
     return {
         "start": R.served(xy, start, radio) / len(xy),
         "grid": R.served(xy, grid, radio) / len(xy),
         "kmeans": km.fraction,
-        "mozaffari": R.mozaffari_placement(xy, start, radio, hs).fraction,
+        "mozaffari": mz.fraction,
         "hill_climb": hc.fraction,
         "ceiling": R.noise_limited_fraction(xy, hc.positions_m, radio),
     }
@@ -234,6 +242,50 @@ def learn(setting: str, seeds: list[int], variants: list[str], out: Path) -> dic
     return {"runs": got, "refs": refs}
 
 
+def curves_figure(results: dict[str, dict], path: Path) -> None:
+    """The learning curves of each setting of ``results`` (setting -> :func:`learn`'s result): per
+    learner, connected at placement per learning episode, the mean over the seeds, and as lines the
+    start, hold at the start, IS (Mozaffari) in the simulator and the controller's hill climb."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(4.6 * len(results), 3.6), squeeze=False)
+    for ax, (setting, res) in zip(axes[0], results.items(), strict=True):
+        runs, refs = res["runs"], res["refs"]
+        seeds = sorted(refs)
+        for name, by_seed in runs.items():
+            curves = [r["curve"] for r in by_seed.values() if r["curve"]]
+            if not curves or len(curves[0]) < 2:
+                continue
+            n = min(len(c) for c in curves)
+            y = 100 * np.nanmean(np.array([c[:n] for c in curves]), axis=0)
+            ax.plot(np.arange(n), y, lw=1.0, label=f"{name}, learning ({len(curves)} seeds)")
+        flat = {
+            "start (t = 0)": ([refs[s]["start"] for s in seeds], "grey", ":"),
+            "hold at the start": ([r["placed"] for r in runs.get("hold", {}).values()], "k", ":"),
+            "IS (Mozaffari), simulator": (
+                [r["placed"] for r in runs.get("is_mozaffari", {}).values()],
+                "tab:red",
+                "--",
+            ),
+            "hill climb (controller)": ([refs[s]["hill_climb"] for s in seeds], "tab:green", "-."),
+        }
+        for label, (v, col, ls) in flat.items():
+            if v:
+                ax.axhline(100 * float(np.mean(v)), color=col, ls=ls, lw=1.1, label=label)
+        ax.set_title(setting, fontsize=9)
+        ax.set_xlabel("learning episode")
+        ax.set_ylabel("connected at placement (%)")
+        ax.set_ylim(0, 105)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def print_learn_table(setting: str, seeds: list[int], got: dict, refs: dict) -> None:
     """The table of :func:`learn`: one row per variant, paired by seed."""
     print(f"\n{setting}, seeds {', '.join(map(str, seeds))}: references at the controller (devices at t = 0)\n")
@@ -242,19 +294,21 @@ def print_learn_table(setting: str, seeds: list[int], got: dict, refs: dict) -> 
     print("| " + " | ".join(_fmt(*_ci([refs[s][k] for s in seeds])) for k in names) + " |\n")
     is_runs = got.get("is_mozaffari", {})
     print(
-        "| variant | seeds | connected at placement | learning minus its start | gap closed (start to hill climb) "
-        "| % of IS (Mozaffari) | energy to placement, all UAVs | energy / IS's | time to placement |"
+        "| variant | seeds | connected at placement | learning minus its start "
+        "| gap closed, start to hill climb (by seed) | % of IS (Mozaffari) | energy to placement, all UAVs "
+        "| energy / IS's | time to placement |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
     for name, runs in got.items():
         ss = [s for s in seeds if s in runs]
         placed = [runs[s]["placed"] for s in ss]
         gain = [runs[s]["placed"] - runs[s]["start"] for s in ss]
-        gap = [
-            (runs[s]["placed"] - runs[s]["start"]) / (refs[s]["hill_climb"] - runs[s]["start"])
-            for s in ss
-            if refs[s]["hill_climb"] - runs[s]["start"] > 1e-9
-        ]
+        # the gap closed: the gains over the gaps, summed over the seeds (a seed whose start is near
+        # the climb would weigh as much as any other in a mean of ratios); by seed, its range
+        room = [refs[s]["hill_climb"] - runs[s]["start"] for s in ss]
+        by_seed = [g / r for g, r in zip(gain, room, strict=True) if r > 1e-9]
+        pooled = sum(gain) / sum(room) if sum(room) > 1e-9 else math.nan
+        gap = f"{100 * pooled:.0f} % ({100 * min(by_seed):.0f} to {100 * max(by_seed):.0f})" if by_seed else "--"
         both = [s for s in ss if s in is_runs]
         of_is = [runs[s]["placed"] / is_runs[s]["placed"] for s in both if is_runs[s]["placed"] > 0]
         kj = [runs[s]["energy_kj"] for s in ss]
@@ -262,7 +316,7 @@ def print_learn_table(setting: str, seeds: list[int], got: dict, refs: dict) -> 
         t = [runs[s]["time_s"] for s in ss]
         print(
             f"| {name} | {len(ss)} | {_fmt(*_ci(placed))} | {_fmt(*_ci(gain), unit=' points', sign='+')} | "
-            f"{_fmt(*_ci(gap), digits=0)} | {_fmt(*_ci(of_is), digits=0)} | {_fmt(*_ci(kj), 1.0, ' kJ', 0)} | "
+            f"{gap} | {_fmt(*_ci(of_is), digits=0)} | {_fmt(*_ci(kj), 1.0, ' kJ', 0)} | "
             f"{_fmt(*_ci(kj_is), 1.0, ' x', 2)} | {_fmt(*_ci(t), 1.0, ' s', 0)} |",
             flush=True,
         )
@@ -273,12 +327,16 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--sizes", type=int, nargs="+", default=None)
     ap.add_argument("--hotspots", action="store_true", help="the hot-spot layouts' references")
-    ap.add_argument("--learn", default=None, help="a setting's learners, e.g. scale/n16_hotspots")
+    ap.add_argument("--learn", nargs="+", default=None, help="settings' learners, e.g. scale/n16_hotspots")
+    ap.add_argument("--figure", default=None, help="--learn: draw the learning curves into this PNG")
     ap.add_argument("--variants", nargs="+", default=["dqlsi", "is_mozaffari", "hold"], choices=list(VARIANTS))
     ap.add_argument("--out", default="runs/issue36", help="--learn: folder of the runs (default runs/issue36)")
     args = ap.parse_args()
     if args.learn:
-        learn(args.learn, args.seeds, args.variants, Path(args.out))
+        results = {s: learn(s, args.seeds, args.variants, Path(args.out)) for s in args.learn}
+        if args.figure:
+            curves_figure(results, Path(args.figure))
+            print("wrote", args.figure)
         return
     if args.hotspots:
         hotspots(args.sizes or [16, 64], args.seeds)

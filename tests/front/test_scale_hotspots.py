@@ -93,9 +93,9 @@ def test_the_learners_table_pairs_by_seed_and_closes_the_gap_by_hand(capsys):
     mod.print_learn_table("x", [1, 2], got, refs)
     row = next(r for r in capsys.readouterr().out.splitlines() if r.startswith("| dqlsi |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    # placed (65 + 60) / 2; gain (+25, +10) -> +17.5; gap closed (25 / 50, 10 / 20) -> 50 %;
+    # placed (65 + 60) / 2; gain (+25, +10) -> +17.5; gap closed (25 + 10) / (50 + 20), by seed 50 and 50 %;
     # of IS (100 %, 120 %) -> 110 %; energy 80 kJ; energy / IS's (2, 1.5) -> 1.75 x
     assert cells[1] == "2" and cells[2].startswith("62.5 ± ") and cells[3].startswith("+17.5 ± ")
-    assert cells[4] == "50 ± 0 %" and cells[5].startswith("110 ± ")
+    assert cells[4] == "50 % (50 to 50)" and cells[5].startswith("110 ± ")
     assert cells[6].startswith("80 ± ") and cells[7].startswith("1.75 ± ")
     assert math.isnan(mod._ci([math.nan])[0])
