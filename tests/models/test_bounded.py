@@ -1,4 +1,6 @@
-"""The bounded interference (uavbs_des.models.bounded) against the exact sum."""
+"""The bounded interference (uavbs_des.models.bounded) against the exact sum, in both its
+implementations: numpy (every install) and the compiled kernel (the fast extra, alpha = 2).
+tests/models/test_bounded_numpy.py holds the two against each other, bit for bit."""
 
 from __future__ import annotations
 
@@ -7,14 +9,21 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import needs
+from conftest import requires
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uavbs_des.models import bounded
 from uavbs_des.models.downlink import RadioParams, best_sinr, serve
 
-needs("numba")
+
+@pytest.fixture(autouse=True, params=["numpy", pytest.param("numba", marks=requires("numba"))])
+def implementation(request, monkeypatch):
+    """Every test of this file runs with numpy's bounded sum and with the compiled kernel."""
+    if request.param == "numpy":
+        monkeypatch.setattr(bounded.kernels, "bounded_kernel", lambda: None)
+    return request.param
+
 
 RADIO = RadioParams(0.1, -38.46, 2.0, 10 ** (-107 / 10) / 1000, -2.5, 1000)
 
@@ -156,12 +165,3 @@ def test_auto_is_exact_below_its_pairs_and_plans_only_where_it_saves():
     g, u = layout(6, 1000, 1_000_000, 50_000.0)
     p = bounded.plan(g, u, 2.0)
     assert p is not None and p.work < 0.2 * p.exact_work
-
-
-def test_without_the_kernel_bounded_sums_exactly(monkeypatch):
-    g, u = layout(8, 200, 30000, 8000.0)
-    want = best_sinr(g, u, RADIO)
-    monkeypatch.setattr(bounded.kernels, "bounded_kernel", lambda: None)
-    got = best_sinr(g, u, replace(RADIO, interference="bounded"))
-    for a, b in zip(got, want, strict=True):
-        assert np.array_equal(a, b)

@@ -7,20 +7,14 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, inline="always")
-def _rx(gain, half, d2):
-    """Received power at squared slant distance ``d2``: gain d^-alpha, alpha = 2 half."""
-    if half == 1.0:
-        return gain / d2
-    return gain * d2**-half
-
-
 @numba.njit(cache=True)
 def bounded_best_sinr(  # noqa: PLR0913, PLR0915 (one flat kernel: numba compiles it whole)
-    gx, gy, ux, uy, h2, gain, half, noise, threshold, eps, x0, y0, cell, b, nbx, nby, radius, best, best_g
+    gx, gy, ux, uy, h2, gain, noise, threshold, eps, x0, y0, cell, b, nbx, nby, radius, best, best_g
 ):
-    """:func:`uavbs_des.models.bounded.best_sinr_bounded` on the plan's blocks; returns how many
-    devices were computed exactly because their threshold test was within the bound."""
+    """:func:`uavbs_des.models.bounded.best_sinr_bounded` on the plan's blocks for alpha = 2 (the
+    power gain / d^2); returns how many devices were computed exactly because their threshold
+    test was within the bound. :func:`uavbs_des.models.bounded.bounded_best_sinr_numpy` makes
+    the same operations in the same order."""
     m, n = len(gx), len(ux)
     side = cell * b
     nblocks = nbx * nby
@@ -79,7 +73,7 @@ def bounded_best_sinr(  # noqa: PLR0913, PLR0915 (one flat kernel: numba compile
                     j = far[q]
                     dx = cx - ux[j]
                     dy = cy - uy[j]
-                    s += _rx(gain, half, dx * dx + dy * dy + h2[j])
+                    s += gain / (dx * dx + dy * dy + h2[j])
                 corners[a, c] = s
         for p in range(lo, hi):
             i = order[p]
@@ -100,7 +94,7 @@ def bounded_best_sinr(  # noqa: PLR0913, PLR0915 (one flat kernel: numba compile
                 j = near[q]
                 dx = x - ux[j]
                 dy = y - uy[j]
-                r = _rx(gain, half, dx * dx + dy * dy + h2[j])
+                r = gain / (dx * dx + dy * dy + h2[j])
                 total += r
                 if r > top:
                     top = r
@@ -114,7 +108,7 @@ def bounded_best_sinr(  # noqa: PLR0913, PLR0915 (one flat kernel: numba compile
                 for j in range(n):
                     dx = x - ux[j]
                     dy = y - uy[j]
-                    total += _rx(gain, half, dx * dx + dy * dy + h2[j])
+                    total += gain / (dx * dx + dy * dy + h2[j])
                 best_g[i] = top / (total - top + noise)
                 exact += 1
             else:

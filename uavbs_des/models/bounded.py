@@ -128,26 +128,141 @@ def plan(ground_xy: np.ndarray, uav_xyz: np.ndarray, alpha: float, eps: float = 
     return Plan(x0, y0, cell, b, nbx, nby, float(radius), eps, float(work), float(m * n))
 
 
-def best_sinr_bounded(
-    ground_xy: np.ndarray, uav_xyz: np.ndarray, radio, p: Plan
-) -> tuple[np.ndarray, np.ndarray, int] | None:
+def best_sinr_bounded(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio, p: Plan) -> tuple[np.ndarray, np.ndarray, int]:
     """:func:`uavbs_des.models.downlink.best_sinr` with the bounded interference of plan ``p``.
+
+    Two implementations give the same bits: the compiled kernel (the ``fast`` extra), which
+    runs for alpha = 2, and numpy (:func:`bounded_best_sinr_numpy`), which runs without numba
+    and for any other alpha (numba's and numpy's powers may differ in the last bit, and numpy
+    was the faster there: docs/PERFORMANCE.md).
 
     Returns:
         (the nearest UAV of every point, its SINR within the bound, how many points were
-        summed exactly), or None without the compiled kernel (the caller sums exactly).
+        summed exactly).
     """
-    kernel = kernels.bounded_kernel()
-    if kernel is None:
-        return None
     m = len(ground_xy)
     best = np.empty(m, dtype=np.int64)
     best_g = np.empty(m)
     gx, gy = np.ascontiguousarray(ground_xy[:, 0]), np.ascontiguousarray(ground_xy[:, 1])
     ux, uy = np.ascontiguousarray(uav_xyz[:, 0]), np.ascontiguousarray(uav_xyz[:, 1])
     h2 = np.ascontiguousarray(uav_xyz[:, 2] ** 2)
+    half = radio.path_loss_exponent / 2.0
+    kernel = kernels.bounded_kernel() if half == 1.0 else None
+    if kernel is None:
+        exact = bounded_best_sinr_numpy(gx, gy, ux, uy, h2, radio.gain_w, half, radio.noise_w, radio.threshold, p,
+                                        best, best_g)  # fmt: skip
+        return best, best_g, exact
     exact = kernel(
-        gx, gy, ux, uy, h2, radio.gain_w, radio.path_loss_exponent / 2.0, radio.noise_w, radio.threshold,
+        gx, gy, ux, uy, h2, radio.gain_w, radio.noise_w, radio.threshold,
         p.eps, p.x0, p.y0, p.cell_m, p.b, p.nbx, p.nby, p.radius_m, best, best_g,
     )  # fmt: skip
     return best, best_g, int(exact)
+
+
+def _rx_np(gain: float, half: float, d2: np.ndarray) -> np.ndarray:
+    """gain d^-alpha from the squared slant distances ``d2`` (in place): gain / d^2 at alpha = 2, as
+    the kernel."""
+    if half == 1.0:
+        return np.divide(gain, d2, out=d2)
+    np.power(d2, -half, out=d2)
+    return np.multiply(gain, d2, out=d2)
+
+
+def _far_power(
+    ux: np.ndarray, uy: np.ndarray, h2: np.ndarray, x: np.ndarray, y: np.ndarray, gain: float, half: float
+) -> np.ndarray:
+    """The power (W) of the UAVs (ux, uy, h2) at the points (x, y), shape (UAVs, points), C
+    order: (dx^2 + dy^2) + h^2 then the path loss, as the kernel ((u - x)^2 is (x - u)^2
+    exactly), in two buffers."""
+    d2 = np.subtract.outer(ux, x)
+    d2 *= d2
+    dy = np.subtract.outer(uy, y)
+    dy *= dy
+    d2 += dy
+    d2 += h2[:, None]
+    return _rx_np(gain, half, d2)
+
+
+def _sequential_sum(terms: np.ndarray) -> np.ndarray:
+    """The sum over axis 0 of ``terms`` (K, M), added row after row in index order, as the
+    compiled kernel's ``total += r``: numpy's reduction over the first axis of a C-contiguous
+    array accumulates row by row (tests/models/test_bounded.py pins the bits) -- except for a
+    single column, which it sums pairwise as a 1-D array: that one gets a second, ignored."""
+    if terms.shape[1] == 1:
+        terms = np.concatenate([terms, terms], axis=1)
+        return np.add.reduce(terms, axis=0)[:1]
+    return np.add.reduce(terms, axis=0)
+
+
+def bounded_best_sinr_numpy(
+    gx: np.ndarray, gy: np.ndarray, ux: np.ndarray, uy: np.ndarray, h2: np.ndarray, gain: float, half: float,
+    noise: float, threshold: float, p: Plan, best: np.ndarray, best_g: np.ndarray,
+) -> int:  # fmt: skip
+    """The compiled kernel (:func:`uavbs_des.models._numba_bounded.bounded_best_sinr`) in numpy,
+    one block of devices at a time on (UAVs, devices) arrays: the same near and far sets, the
+    same additions in the same order, so the same bits. Returns how many devices were summed
+    exactly."""
+    m = len(gx)
+    side = p.cell_m * p.b
+    bx = np.minimum(np.maximum(((gx - p.x0) / side).astype(np.int64), 0), p.nbx - 1)
+    by = np.minimum(np.maximum(((gy - p.y0) / side).astype(np.int64), 0), p.nby - 1)
+    blk = by * p.nbx + bx
+    # The devices of each block, in index order: a stable sort (numpy's radix sort for keys
+    # of 16 bits, 10x faster than its merge sort on a million devices).
+    order = np.argsort(blk.astype(np.int16) if p.nbx * p.nby < 1 << 15 else blk, kind="stable")
+    starts = np.searchsorted(blk[order], np.arange(p.nbx * p.nby + 1))
+    sx, sy = gx[order], gy[order]  # by block: each block's devices are a slice
+    s_best, s_g = np.empty(m, dtype=np.int64), np.empty(m)
+    r2 = p.radius_m * p.radius_m
+    b, cell = p.b, p.cell_m
+    steps = np.arange(b + 1) * cell
+    exact = 0
+    for k in np.flatnonzero(np.diff(starts)).tolist():
+        lo, hi = starts[k], starts[k + 1]
+        bx0 = p.x0 + (k % p.nbx) * side
+        by0 = p.y0 + (k // p.nbx) * side
+        bx1, by1 = bx0 + side, by0 + side
+        fx = np.maximum(np.abs(ux - bx0), np.abs(ux - bx1))
+        fy = np.maximum(np.abs(uy - by0), np.abs(uy - by1))
+        top_u = float((fx * fx + fy * fy + h2).min()) * (1.0 + 1e-9)
+        dx = np.maximum(np.maximum(bx0 - ux, 0.0), ux - bx1)
+        dy = np.maximum(np.maximum(by0 - uy, 0.0), uy - by1)
+        d2 = dx * dx + dy * dy
+        is_near = (d2 < r2) | (d2 + h2 <= top_u)
+        near, far = np.flatnonzero(is_near), np.flatnonzero(~is_near)
+        # The far UAVs' interference at the (b + 1) x (b + 1) corners, corner (a, c) at a * (b + 1) + c.
+        if len(far):
+            cx = np.repeat(bx0 + steps, b + 1)
+            cy = np.tile(by0 + steps, b + 1)
+            corners = _sequential_sum(_far_power(ux[far], uy[far], h2[far], cx, cy, gain, half))
+        else:
+            corners = np.zeros((b + 1) * (b + 1))
+        x, y = sx[lo:hi], sy[lo:hi]
+        tx = (x - bx0) / cell
+        ty = (y - by0) / cell
+        ca = np.minimum(np.maximum(tx.astype(np.int64), 0), b - 1)  # int() truncates, as astype
+        cb = np.minimum(np.maximum(ty.astype(np.int64), 0), b - 1)
+        tx = np.minimum(np.maximum(tx - ca, 0.0), 1.0)
+        ty = np.minimum(np.maximum(ty - cb, 0.0), 1.0)
+        c00, c01 = corners[ca * (b + 1) + cb], corners[ca * (b + 1) + cb + 1]
+        c10, c11 = corners[(ca + 1) * (b + 1) + cb], corners[(ca + 1) * (b + 1) + cb + 1]
+        i_far = (1.0 - tx) * ((1.0 - ty) * c00 + ty * c01) + tx * ((1.0 - ty) * c10 + ty * c11)
+        rx = _far_power(ux[near], uy[near], h2[near], x, y, gain, half)  # (near, devices)
+        kk = rx.argmax(axis=0)  # the first of equal maxima, as the kernel's strict r > top
+        top = rx[kk, np.arange(hi - lo)]
+        total = _sequential_sum(rx)
+        rest = total - top
+        s_best[lo:hi] = near[kk]
+        g_lo = top / (rest + i_far / (1.0 - p.eps) + noise)
+        g_hi = top / (rest + i_far / (1.0 + p.eps) + noise)
+        g = top / (rest + i_far + noise)
+        if len(far):
+            unsure = np.flatnonzero((g_lo < threshold) & (threshold <= g_hi))
+            if len(unsure):  # the bound cannot tell: the exact sum over every UAV
+                all_total = _sequential_sum(_far_power(ux, uy, h2, x[unsure], y[unsure], gain, half))
+                g[unsure] = top[unsure] / (all_total - top[unsure] + noise)
+                exact += len(unsure)
+        s_g[lo:hi] = g
+    best[order] = s_best
+    best_g[order] = s_g
+    return exact

@@ -26,6 +26,8 @@ association takes the largest SINR itself, each over its own channel's total.
 from __future__ import annotations
 
 import dataclasses
+import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,17 +134,27 @@ def _received_power_into(
     radio: RadioParams,
     by_uav: bool = False,
     los_u: np.ndarray | None = None,
+    scratch: _Scratch | None = None,
 ) -> np.ndarray:
     """:func:`received_power` of the points (gx, gy), in place in one (M, N) buffer, or (N, M)
-    with ``by_uav`` (the paper's radio only).
+    with ``by_uav`` (the paper's radio only). With ``scratch`` the buffers are its arrays
+    (the result is one of them: the caller reads it before the next call).
 
     The same operations in the same order as ``gain / (dx^2 + dy^2 + h^2)``, so the same bits
     in either layout ((u - g)^2 is (g - u)^2 exactly).
     """
     ux, uy, h2 = uav_xyz[:, 0], uav_xyz[:, 1], uav_xyz[:, 2] ** 2
-    d2 = np.subtract.outer(ux, gx) if by_uav else np.subtract.outer(gx, ux)
+    shape = (len(ux), len(gx)) if by_uav else (len(gx), len(ux))
+    d2 = dy = None
+    if scratch is not None:
+        d2, dy = scratch.array("d2", shape), scratch.array("dy", shape)
+    if by_uav:
+        d2 = np.subtract.outer(ux, gx, out=d2)
+        dy = np.subtract.outer(uy, gy, out=dy)
+    else:
+        d2 = np.subtract.outer(gx, ux, out=d2)
+        dy = np.subtract.outer(gy, uy, out=dy)
     np.multiply(d2, d2, out=d2)
-    dy = np.subtract.outer(uy, gy) if by_uav else np.subtract.outer(gy, uy)
     np.multiply(dy, dy, out=dy)
     d2 += dy
     if radio.model == "al_hourani":
@@ -244,6 +256,38 @@ def serve(
     return serving, counts
 
 
+class _Scratch(threading.local):
+    """Work arrays of the association, kept between calls, one set per thread.
+
+    A fresh (M, N) float64 temporary of 16 UAVs x 1,600 devices is larger than malloc's mmap
+    threshold, so each association mapped and unmapped its pages: 72k page faults and 0.5 s of
+    system time in a 16-UAV run (docs/PERFORMANCE.md). Reused arrays give the same bits.
+    """
+
+    def __init__(self) -> None:
+        self._bases: dict[tuple[str, type], np.ndarray] = {}
+        self._views: dict[tuple[str, tuple[int, ...], type], np.ndarray] = {}
+
+    def array(self, name: str, shape: tuple[int, ...], dtype: type = np.float64) -> np.ndarray:
+        """A C-contiguous array of ``shape``, the same memory for a ``name`` while no larger
+        one is asked for; its contents are undefined."""
+        key = (name, shape, dtype)
+        view = self._views.get(key)
+        if view is None:  # a shape not seen since the last growth: a view of the base, kept
+            size = math.prod(shape)
+            base = self._bases.get((name, dtype))
+            if base is None or base.size < size:
+                base = self._bases[name, dtype] = np.empty(size, dtype=dtype)
+                self._views = {k: v for k, v in self._views.items() if k[0] != name or k[2] != dtype}
+            if len(self._views) > 64:  # the live UAVs and the devices change: keep a few shapes
+                self._views.clear()
+            view = self._views[key] = base[:size].reshape(shape)
+        return view
+
+
+_SCRATCH = _Scratch()
+
+
 #: Devices x UAVs per block of the association: 512 KiB of float64, so the temporaries of one
 #: block stay in the cache and the memory does not grow with M x N.
 BLOCK_PAIRS = 1 << 16
@@ -279,9 +323,8 @@ def best_sinr(
     mode = radio.interference
     if mode == "bounded" or (mode == "auto" and m * n >= bounded.AUTO_PAIRS):
         p = bounded.plan(ground_xy, uav_xyz, radio.path_loss_exponent)
-        out = None if p is None else bounded.best_sinr_bounded(ground_xy, uav_xyz, radio, p)
-        if out is not None:
-            return out[0], out[1]
+        if p is not None:
+            return bounded.best_sinr_bounded(ground_xy, uav_xyz, radio, p)[:2]
     best = np.empty(m, dtype=np.int64)
     best_g = np.empty(m)
     gx, gy = np.ascontiguousarray(ground_xy[:, 0]), np.ascontiguousarray(ground_xy[:, 1])
@@ -291,16 +334,20 @@ def best_sinr(
         kernel(gx, gy, ux, uy, uav_xyz[:, 2] ** 2, radio.gain_w, radio.noise_w, best, best_g)
         return best, best_g
     rows = max(1, BLOCK_PAIRS // max(n, 1))
+    scratch = _SCRATCH
     for a in range(0, m, rows):
         b = min(a + rows, m)
         if n <= FEW_UAVS:
-            _best_of_few(gx[a:b], gy[a:b], uav_xyz, radio, best[a:b], best_g[a:b])
+            _best_of_few(gx[a:b], gy[a:b], uav_xyz, radio, best[a:b], best_g[a:b], scratch)
             continue
-        rx = _received_power_into(gx[a:b], gy[a:b], uav_xyz, radio)
-        k = rx.argmax(axis=1)
-        strongest = rx[np.arange(b - a), k]
-        best[a:b] = k
-        total = np.add.reduce(rx, axis=1)  # rx.sum(axis=1) without its Python wrapper
+        rx = _received_power_into(gx[a:b], gy[a:b], uav_xyz, radio, scratch=scratch)
+        k = rx.argmax(axis=1, out=best[a:b])
+        # rx[arange, k] as a flat take: the same elements, no (M,) index arrays built
+        flat = scratch.array("flat", (b - a,), np.int64)
+        np.multiply(np.arange(b - a), n, out=flat)
+        flat += k
+        strongest = np.take(rx, flat, out=scratch.array("strongest", (b - a,)))
+        total = np.add.reduce(rx, axis=1, out=scratch.array("total", (b - a,)))  # rx.sum(axis=1), no wrapper
         total -= strongest
         total += radio.noise_w
         np.divide(strongest, total, out=best_g[a:b])
@@ -362,7 +409,13 @@ FEW_UAVS = 7
 
 
 def _best_of_few(
-    gx: np.ndarray, gy: np.ndarray, uav_xyz: np.ndarray, radio: RadioParams, best: np.ndarray, best_g: np.ndarray
+    gx: np.ndarray,
+    gy: np.ndarray,
+    uav_xyz: np.ndarray,
+    radio: RadioParams,
+    best: np.ndarray,
+    best_g: np.ndarray,
+    scratch: _Scratch | None = None,
 ) -> None:
     """:func:`best_sinr` of a block for at most :data:`FEW_UAVS` UAVs, into ``best`` and ``best_g``.
 
@@ -372,13 +425,18 @@ def _best_of_few(
     index as with argmax; the total adds the UAVs in index order, as numpy's sum does for fewer
     than 8 terms (tests/models/test_downlink.py pins it).
     """
-    rx = _received_power_into(gx, gy, uav_xyz, radio, by_uav=True)
+    rx = _received_power_into(gx, gy, uav_xyz, radio, by_uav=True, scratch=scratch)
     best[:] = 0
-    strongest = rx[0].copy()
-    total = rx[0].copy()
+    m = len(gx)
+    strongest, total = (np.empty(m), np.empty(m)) if scratch is None else (
+        scratch.array("strongest", (m,)), scratch.array("total", (m,)))  # fmt: skip
+    strongest[:] = rx[0]
+    total[:] = rx[0]
+    above = np.empty(m, dtype=bool) if scratch is None else scratch.array("above", (m,), np.bool_)
     for j in range(1, len(rx)):
         r = rx[j]
-        best[r > strongest] = j
+        np.greater(r, strongest, out=above)
+        best[above] = j
         np.maximum(strongest, r, out=strongest)
         total += r
     total -= strongest

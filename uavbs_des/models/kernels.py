@@ -30,9 +30,9 @@ def best_sinr_kernel():
 
 @functools.cache
 def bounded_kernel():
-    """The compiled kernel of :func:`uavbs_des.models.bounded.best_sinr_bounded`
+    """The compiled kernel of :func:`uavbs_des.models.bounded.best_sinr_bounded` at alpha = 2
     (:func:`uavbs_des.models._numba_bounded.bounded_best_sinr`), or None without numba (or when
-    disabled): the association then sums exactly."""
+    disabled): :func:`uavbs_des.models.bounded.bounded_best_sinr_numpy` gives the same bits."""
     if os.environ.get("UAVBS_DES_NUMBA", "1") == "0":
         return None
     try:
