@@ -21,7 +21,7 @@ devices served from k-means (1,500 evaluations at 16 UAVs, 1,000 at 64: a lower 
 reachable), free space and one channel against ``scale/nN_urban``.
 
     python scenarios/scale/urban_references.py --learn scale/n16_hotspots [...] --seeds 200 201 ... \
-        [--variants dqlsi is_mozaffari hold ...] [--out runs/issue36] [--figure PNG]
+        [--variants dqlsi is_mozaffari hold ...] [--out runs/issue36] [--figure PNG] [--no-run]
 
 The learners on a shipped setting (``scale/n16_hotspots``, ``n64_hotspots``, ``n16_urban_line``),
 on seeds no doc used before: each variant of :data:`VARIANTS` through ``uavbs-des run`` (one run at
@@ -31,6 +31,8 @@ references on each seed's devices at t = 0 (``OUT/<setting>/references.csv``). P
 connected at placement, learning minus its start (paired by seed: the connected fraction at
 t = 0, the start, from the run's own samples), the fraction of the gap between the start and the
 hill climb closed, the share of IS (Mozaffari)'s fraction, energy and time to placement.
+``scale/n64_hotspots@4`` takes the first 4 seeds of ``--seeds``; ``--no-run`` reads back the runs
+done and runs none; ``--figure`` draws every setting's learning curves (docs/SCALE.md).
 """
 
 from __future__ import annotations
@@ -119,9 +121,11 @@ VARIANTS = {
     "hold": None,
     "patience_5": ["learning.goal_patience_steps=5"],
     "patience_20": ["learning.goal_patience_steps=20"],
+    "patience_40": ["learning.goal_patience_steps=40"],
     "goal_cap": ['learning.goal="cap"'],
     "locality": ['learning.neighbour_state="locality"'],
     "cooperation_600": ["learning.cooperation_range_m=600.0"],
+    "hear_all": ["broadcast.range_m=inf"],
     "reward_level": ['learning.reward="level"'],
     "reward_team": ['learning.reward="team"'],
     "episodes_300": ["learning.episodes=300"],
@@ -200,8 +204,11 @@ def _fmt(m: float, h: float, scale: float = 100.0, unit: str = " %", digits: int
     return body + unit
 
 
-def learn(setting: str, seeds: list[int], variants: list[str], out: Path) -> dict:
-    """Run (or resume) the variants of ``setting`` on ``seeds`` and print their table (see the module)."""
+def learn(setting: str, seeds: list[int], variants: list[str], out: Path, run: bool = True) -> dict:
+    """Run (or resume) the variants of ``setting`` on ``seeds`` and print their table (see the module).
+    ``setting@k`` takes the first k seeds; with ``run`` False, only the runs done are read back."""
+    setting, _, first = setting.partition("@")
+    seeds = seeds[: int(first)] if first else seeds
     scenario = HERE / f"{setting.removeprefix('scale/')}.toml"
     base = out / scenario.stem
     base.mkdir(parents=True, exist_ok=True)
@@ -224,6 +231,8 @@ def learn(setting: str, seeds: list[int], variants: list[str], out: Path) -> dic
         for seed in seeds:
             if over is None:  # hold at the start: the trivial hover policy, on the run API
                 cache = base / f"hold-{seed}.json"
+                if not cache.exists() and not run:
+                    continue
                 if not cache.exists():
                     o = evaluate_trivial(load_scenario(scenario), "hover", seed, 5, {"seed": seed}, through="run")
                     row = {"placed": o.placement_connected_fraction, "energy_kj": o.placement_energy_kj}
@@ -232,6 +241,8 @@ def learn(setting: str, seeds: list[int], variants: list[str], out: Path) -> dic
                 got.setdefault(name, {})[seed] = {**row, "start": refs[seed]["start"], "time_s": math.nan, "curve": []}
                 continue
             dest = base / f"{name}-{seed}"
+            if not (dest / "summary.json").exists() and not run:
+                continue
             if not (dest / "summary.json").exists():
                 cmd = ["uavbs-des", "run", str(scenario), "--seed", str(seed), "--out", str(dest), "--overwrite"]
                 cmd += ["--quiet", *[a for kv in over for a in ("--set", kv)]]
@@ -329,11 +340,15 @@ def main() -> None:
     ap.add_argument("--hotspots", action="store_true", help="the hot-spot layouts' references")
     ap.add_argument("--learn", nargs="+", default=None, help="settings' learners, e.g. scale/n16_hotspots")
     ap.add_argument("--figure", default=None, help="--learn: draw the learning curves into this PNG")
+    ap.add_argument("--no-run", action="store_true", help="--learn: run nothing, read back the runs done")
     ap.add_argument("--variants", nargs="+", default=["dqlsi", "is_mozaffari", "hold"], choices=list(VARIANTS))
     ap.add_argument("--out", default="runs/issue36", help="--learn: folder of the runs (default runs/issue36)")
     args = ap.parse_args()
     if args.learn:
-        results = {s: learn(s, args.seeds, args.variants, Path(args.out)) for s in args.learn}
+        results = {
+            s.partition("@")[0]: learn(s, args.seeds, args.variants, Path(args.out), not args.no_run)
+            for s in args.learn
+        }
         if args.figure:
             curves_figure(results, Path(args.figure))
             print("wrote", args.figure)
