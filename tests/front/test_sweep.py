@@ -270,7 +270,7 @@ class LosingExecutor(cf.ThreadPoolExecutor):
     """An engine that loses the runs of seed 1 (as a dead worker would)."""
 
     def submit(self, fn, /, *args, **kwargs):
-        if args[0].seed == 1:
+        if args[-1].seed == 1:  # the task is the last argument
             return super().submit(lambda: (_ for _ in ()).throw(ConnectionError("worker lost")))
         return super().submit(fn, *args, **kwargs)
 
@@ -298,7 +298,7 @@ class DyingPool(cf.ProcessPoolExecutor):
     """A process pool whose worker dies at the first run of seed 2."""
 
     def submit(self, fn, /, *args, **kwargs):
-        return super().submit(_exit_at_seed_2, *args, **kwargs)
+        return super().submit(_exit_at_seed_2, args[-1], **kwargs)  # the task is the last argument
 
 
 def test_a_dead_worker_loses_no_finished_run(tmp_path: Path):

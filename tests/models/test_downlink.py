@@ -359,9 +359,10 @@ def test_the_compiled_association_is_the_numpy_one_bit_for_bit(monkeypatch):
         uavs = np.column_stack([rng.uniform(0.0, side, (n, 2)), rng.uniform(200.0, 400.0, n)])
         if trial % 3 == 0:
             uavs[n // 2 :] = uavs[0]  # equal signals: the first strongest wins in both
-        monkeypatch.setattr(channel, "KERNEL_PAIRS", 1 << 62)
+        monkeypatch.setattr(kernels, "best_sinr_kernel", lambda load=True: None)
         numpy_best, numpy_g = channel.best_sinr(ground, uavs, r)
         numpy_serving = associate(ground, uavs, r)
+        monkeypatch.undo()
         monkeypatch.setattr(channel, "KERNEL_PAIRS", 0)
         best, g = channel.best_sinr(ground, uavs, r)
         assert np.array_equal(best, numpy_best) and np.array_equal(g, numpy_g)

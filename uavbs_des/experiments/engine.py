@@ -24,6 +24,7 @@ from typing import Any
 
 from uavbs_des import __version__
 from uavbs_des.io.results import write_atomic
+from uavbs_des.models import kernels
 from uavbs_des.models.config import ScenarioError
 
 # --- engines --------------------------------------------------------------------------------
@@ -289,6 +290,15 @@ class Job:
     task: Callable[[], Any]
 
 
+def _with_kernels(fn: Callable[[Any], dict[str, Any]], task: Any) -> dict[str, Any]:
+    """``fn(task)`` in a process that has loaded the compiled association kernel, if numba is
+    there: wherever the tasks run (a pool's worker, a Dask worker, this process), its load
+    (about 0.5 CPU s) is paid once per process, and from then on the association runs it at
+    every size, where it is faster than numpy, with the same bits (docs/PERFORMANCE.md)."""
+    kernels.preload()
+    return fn(task)
+
+
 def run_jobs(
     jobs: Sequence[Job],
     executor: cf.Executor,
@@ -346,7 +356,7 @@ def run_jobs(
             while todo and broken is None and len(pending) < max(1, window):
                 job = todo[0]
                 try:
-                    future = executor.submit(fn, job.task())
+                    future = executor.submit(_with_kernels, fn, job.task())
                 except (cf.BrokenExecutor, RuntimeError) as e:
                     broken = f"{type(e).__name__}: {e}"
                     break

@@ -291,8 +291,9 @@ _SCRATCH = _Scratch()
 #: Devices x UAVs per block of the association: 512 KiB of float64, so the temporaries of one
 #: block stay in the cache and the memory does not grow with M x N.
 BLOCK_PAIRS = 1 << 16
-#: Devices x UAVs from which the compiled kernel runs, if numba is there: small problems never
-#: import numba (its import and first compilation take seconds).
+#: Devices x UAVs from which the compiled kernel is loaded, if numba is there: small problems
+#: never import numba (its import and the kernel's load take 0.5 CPU s). A process that has
+#: loaded it (:func:`uavbs_des.models.kernels.preload`: a sweep's workers) runs it at any size.
 KERNEL_PAIRS = 1 << 18
 
 
@@ -328,7 +329,8 @@ def best_sinr(
     best = np.empty(m, dtype=np.int64)
     best_g = np.empty(m)
     gx, gy = np.ascontiguousarray(ground_xy[:, 0]), np.ascontiguousarray(ground_xy[:, 1])
-    kernel = kernels.best_sinr_kernel() if m * n >= KERNEL_PAIRS and radio.path_loss_exponent == 2.0 else None
+    # The kernel from KERNEL_PAIRS, or at any size once the process has loaded it (a worker).
+    kernel = kernels.best_sinr_kernel(load=m * n >= KERNEL_PAIRS) if radio.path_loss_exponent == 2.0 else None
     if kernel is not None:
         ux, uy = np.ascontiguousarray(uav_xyz[:, 0]), np.ascontiguousarray(uav_xyz[:, 1])
         kernel(gx, gy, ux, uy, uav_xyz[:, 2] ** 2, radio.gain_w, radio.noise_w, best, best_g)

@@ -13,12 +13,11 @@ from __future__ import annotations
 import functools
 import os
 
+import numpy as np
+
 
 @functools.cache
-def best_sinr_kernel():
-    """The compiled kernel of :func:`uavbs_des.models.downlink.best_sinr` for alpha = 2
-    (:func:`uavbs_des.models._numba_kernels.best_sinr_free_space`), or None without numba (or when
-    disabled). Imported and compiled once per process, at its first use."""
+def _best_sinr():
     if os.environ.get("UAVBS_DES_NUMBA", "1") == "0":
         return None
     try:
@@ -26,6 +25,33 @@ def best_sinr_kernel():
     except ImportError:  # no numba: the numpy code runs instead
         return None
     return best_sinr_free_space
+
+
+def best_sinr_kernel(load: bool = True):
+    """The compiled kernel of :func:`uavbs_des.models.downlink.best_sinr` for alpha = 2
+    (:func:`uavbs_des.models._numba_kernels.best_sinr_free_space`), or None without numba (or when
+    disabled). Imported and compiled once per process, at its first use.
+
+    ``load=False``: the kernel only if this process has loaded it already (:func:`preload`),
+    else None, so that a small problem never pays numba's import."""
+    if not load and _best_sinr.cache_info().currsize == 0:
+        return None
+    return _best_sinr()
+
+
+def preload() -> bool:
+    """Load the compiled association kernel now, if numba is there; returns whether it is.
+
+    For a process that runs many tasks (a sweep's or the reproduction's worker): numba's import
+    and the kernel's load from its cache (about 0.5 CPU s) are paid once, and from then on
+    :func:`uavbs_des.models.downlink.best_sinr` runs the kernel at every size, the same bits as
+    numpy's (docs/PERFORMANCE.md has the gain)."""
+    kernel = _best_sinr()
+    if kernel is None:
+        return False
+    one = np.zeros(1)
+    kernel(one, one, one, one, one + 1.0, 1.0, 1.0, np.zeros(1, dtype=np.int64), np.zeros(1))  # its first call loads it
+    return True
 
 
 @functools.cache
