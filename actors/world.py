@@ -391,10 +391,12 @@ class World:
         """The flying UAVs within broadcast range of UAV ``j`` now, in increasing index order
         (the order of ``neighbour_graph().neighbors(j)``); treat it as read-only."""
         links = self._neighbour_links()
-        out = self._neighbours.get(j)
-        if out is None:
-            out = self._neighbours[j] = np.flatnonzero(links[j]).tolist()
-        return out
+        if not self._neighbours:  # every UAV's list at once: one nonzero over the (N, N) links
+            rows, cols = np.nonzero(links)
+            cut = np.searchsorted(rows, np.arange(len(links) + 1)).tolist()
+            flat = cols.tolist()
+            self._neighbours = {i: flat[cut[i] : cut[i + 1]] for i in range(len(links))}
+        return self._neighbours[j]
 
     def neighbour_graph(self) -> nx.Graph:
         """Graph of the flying UAVs now, an edge where two are within broadcast range.

@@ -124,6 +124,11 @@ _ZEROS.setflags(write=False)
 NEIGHBOUR_STATES = ("all", "locality")
 
 
+#: Neighbours up to which :meth:`StateSpace.state` bins the distances in Python (numpy's fixed
+#: cost per call is larger: 0.7 us against 3.3 at three; 2.6 against 5.5 at 63).
+_FEW_NEIGHBOURS = 32
+
+
 @dataclass(frozen=True)
 class StateSpace:
     """Discretisation of DQLSI's local observation into a state (paper Sec. IV-A).
@@ -203,7 +208,13 @@ class StateSpace:
             cap = self.locality_count_max
             return (ix, iy, ih, *(min(c, cap) for c in counts))
         gone = len(edges) + 1
-        dist_bins = [gone if d != d else bisect_right(edges, d) for d in obs.neighbour_distances_m.tolist()]
+        d = obs.neighbour_distances_m
+        if len(d) <= _FEW_NEIGHBOURS:
+            dist_bins = [gone if x != x else bisect_right(edges, x) for x in d.tolist()]
+        else:  # the same bins on an array (NaN sorts last, then takes its own bin)
+            bins = np.searchsorted(edges, d, side="right")
+            bins[np.isnan(d)] = gone
+            dist_bins = bins.tolist()
         return (ix, iy, ih, *dist_bins)
 
 
