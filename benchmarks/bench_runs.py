@@ -1,14 +1,16 @@
 """CPU time of whole runs, as the reproduction makes them, beside another tree's.
 
     python benchmarks/bench_runs.py [--methods dqlsi,cql,...] [--scenarios paper/static,...]
-                                    [--seeds 1,2] [--episodes E] [--baseline-tree DIR]
+                                    [--seeds 1,2] [--episodes E] [--baseline-tree DIR] [--worker]
 
 Each run (``uavbs-des run SCENARIO --set method=M --seed S``: the scenario's learning and
 evaluation episodes, outputs written to a scratch folder) goes in a fresh Python process whose
 imports (scikit-learn included) are not timed, so a row is what one task of
 ``uavbs-des reproduce`` costs a worker that has already started. With ``--baseline-tree`` the
 same runs are made from that checkout too (e.g. ``git archive b27996c | tar -x -C DIR``), the
-two trees interleaved run by run, so the machine's load hits both alike. The table gives the
+two trees interleaved run by run, so the machine's load hits both alike. ``--worker`` times a
+run as a worker of ``uavbs-des sweep`` or ``reproduce`` makes it: with the compiled kernel
+(the ``fast`` extra) loaded before the clock starts, as a worker loads it once for all its runs. The table gives the
 mean CPU seconds per run over the seeds and the ratio baseline / this tree; no test asserts a
 timing.
 """
@@ -27,6 +29,11 @@ from bench_decisions import in_fresh_process
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_METHODS = "dqlsi,cql,cql_centroid,es"
 DEFAULT_SCENARIOS = "paper/dynamic_even_rw,paper/dynamic_uneven_rwp"
+#: The methods that import scikit-learn (CQL's k-means). Importing it in a DQLSI run would hide
+#: what a user's run pays: scikit-learn's own large allocations raise malloc's mmap threshold,
+#: and with it gone the association's (M, N) temporaries of 16 UAVs were mapped and unmapped
+#: every call (380k page faults, 0.8 s of system time a run, until 8615bdb reused them).
+KMEANS_METHODS = frozenset({"cql", "cql_centroid"})
 
 
 def baseline_actors(actors_dir: Path) -> list[str]:
@@ -47,9 +54,15 @@ def child(spec: dict) -> dict:
 
     for module in baseline_actors(Path(actors.world.__file__).parent):
         importlib.import_module(module)
+    if spec.get("worker"):  # as a sweep's or the reproduction's worker: the kernel loaded once, untimed
+        from uavbs_des.models import kernels
 
-    with contextlib.suppress(ImportError):  # without the baselines extra only DQLSI-like methods run
-        import sklearn.cluster  # noqa: F401  (CQL's k-means imports it on first use)
+        if hasattr(kernels, "preload"):
+            kernels.preload()
+
+    if spec["method"] in KMEANS_METHODS:  # only for them: its import changes how malloc maps memory
+        with contextlib.suppress(ImportError):  # without the baselines extra only DQLSI-like methods run
+            import sklearn.cluster  # noqa: F401  (CQL's k-means imports it on first use)
     argv = ["run", spec["scenario"], "--set", f"method={spec['method']}", "--seed", str(spec["seed"])]
     if spec["episodes"] is not None:
         argv += ["--episodes", str(spec["episodes"])]
@@ -73,6 +86,7 @@ def main() -> None:
     ap.add_argument("--seeds", default="1,2", help="comma-separated run seeds")
     ap.add_argument("--episodes", type=int, help="learning episodes (default: the scenario's)")
     ap.add_argument("--baseline-tree", type=Path, help="also make the runs from this checkout, interleaved")
+    ap.add_argument("--worker", action="store_true", help="time a run as a sweep's worker makes it (kernel preloaded)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -86,7 +100,8 @@ def main() -> None:
         for method, scenario in cells:
             for seed in seeds:
                 for name, tree in trees.items():
-                    spec = {"method": method, "scenario": scenario, "seed": seed, "episodes": args.episodes}
+                    spec = {"method": method, "scenario": scenario, "seed": seed, "episodes": args.episodes,
+                            "worker": args.worker}  # fmt: skip
                     spec["out"] = str(Path(scratch) / name)
                     cpu.setdefault((method, scenario, name), []).append(run_child(tree, spec))
     print(
