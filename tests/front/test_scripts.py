@@ -124,6 +124,17 @@ def test_benchmarks_run(tmp_path: Path):
     proc = run_script(str(ROOT / "benchmarks/bench_runs.py"), "--methods", "dqlsi", "--scenarios", "paper/static",
                       "--seeds", "1", "--episodes", "1", "--baseline-tree", str(ROOT), cwd=tmp_path)  # fmt: skip
     assert "| dqlsi | paper/static |" in proc.stdout and "all: " in proc.stdout, proc.stdout
+    proc = run_script(str(ROOT / "benchmarks/bench_runs.py"), "--methods", "dqlsi", "--scenarios", "paper/static",
+                      "--seeds", "1", "--episodes", "1", "--worker", cwd=tmp_path)  # fmt: skip
+    assert "| dqlsi | paper/static |" in proc.stdout, proc.stdout
+    proc = run_script(str(ROOT / "benchmarks/profile_run.py"), "paper/static", "--no-py-spy", "--set",
+                      "learning.episodes=2", "--set", "learning.eval_episodes=1", cwd=tmp_path)  # fmt: skip
+    share = {cells[1].strip(): cells[2].strip() for cells in (r.split("|") for r in proc.stdout.splitlines())
+             if len(cells) > 3 and cells[2].strip().endswith("%")}  # fmt: skip
+    share = {k: float(v.rstrip(" %")) for k, v in share.items()}
+    # Inclusive times nest: the episodes hold the agents' steps, which hold the association.
+    episodes, steps = share["whole episodes (run_episode)"], share["agents' steps (UAV._life)"]
+    assert 100.0 >= episodes > steps > share["association (World.association)"] > 0.0, proc.stdout
     proc = run_script(str(ROOT / "benchmarks/bench_batching.py"), "--uavs", "4", "16", "--repeat", "1", cwd=tmp_path)
     assert proc.stdout.count("| flight |") == 2 and proc.stdout.count("| local total |") == 2, proc.stdout
     gif = tmp_path / "a.gif"
