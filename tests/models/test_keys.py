@@ -65,16 +65,21 @@ def test_each_default_is_the_fields_default():
 
 
 def test_changing_a_default_in_its_declaration_changes_it_everywhere(monkeypatch):
-    """Edit the one line that declares ``area.width_m``; its schema default, the dataclass
-    default and the derived key table follow."""
-    source = (ROOT / "uavbs_des/models/params.py").read_text()
+    """Edit the one line that declares ``area.width_m`` (in its section's module); its schema
+    default, the dataclass default and the derived key table follow."""
+    source = (ROOT / "uavbs_des/models/params_uav.py").read_text()
     line = 'width_m: float = key(number(1, AREA_MAX_M), 1000.0, "m"'
     assert source.count(line) == 1  # declared on one line, once
-    edited = source.replace(line, line.replace("1000.0", "1234.0"))
-    spec = importlib.util.spec_from_loader("uavbs_des.models._params_edited", loader=None)
-    mod = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, spec.name, mod)
-    exec(compile(edited, "params_edited.py", "exec"), mod.__dict__)
+    modules = {}
+    root = (ROOT / "uavbs_des/models/params.py").read_text()
+    edited_root = root.replace("models.params_uav import", "models._params_uav_edited import")
+    edited_uav = source.replace(line, line.replace("1000.0", "1234.0"))
+    for name, text in [("_params_uav_edited", edited_uav), ("_params_edited", edited_root)]:
+        spec = importlib.util.spec_from_loader(f"uavbs_des.models.{name}", loader=None)
+        mod = modules[name] = importlib.util.module_from_spec(spec)
+        monkeypatch.setitem(sys.modules, spec.name, mod)
+        exec(compile(text, f"{name}.py", "exec"), mod.__dict__)
+    mod = modules["_params_edited"]
     schema = K.declared_keys(mod.Params)
     assert schema["area.width_m"].default == 1234.0 == mod.AreaParams().width_m
     assert list(schema) == list(SCHEMA)

@@ -26,7 +26,7 @@ import typing
 from collections.abc import Callable
 from typing import Any
 
-from uavbs_des.models.checks import Param
+from uavbs_des.models.checks import Param, integer, number
 
 #: Name of the field metadata entry that holds a key's declaration.
 METADATA = "key"
@@ -66,6 +66,18 @@ STEPS_MAX = 10_000_000
 BITS_MAX = 1_000_000
 #: Largest seed: seeds are written as signed 64-bit integers (sweep results).
 SEED_MAX = 2**63 - 1
+
+# Checkers shared by several sections' keys.
+#: A length above 0 (m).
+POSITIVE_LENGTH = number(0, LENGTH_MAX_M, lo_open=True)
+#: A probability.
+PROBABILITY = number(0, 1)
+#: A delay (s).
+DELAY = number(0, TIME_MAX_S)
+#: A period (s).
+PERIOD = number(PERIOD_MIN_S, TIME_MAX_S)
+#: A size in bits.
+BITS = integer(0, BITS_MAX)
 
 
 def frozen(value: Any) -> Any:
