@@ -134,3 +134,33 @@ def test_a_frame_is_dropped_after_five_busy_ccas_and_counted():
     assert ch.shared.frames_dropped_mac.tolist() == [0, 1]
     assert ch.cca_busy[1] == csma_ca.MAX_CSMA_BACKOFFS + 1
     assert [m[5] for m in ch.trace if m[1] == 1] == ["dropped_mac"]
+
+
+# --- the PHY's longest frame ----------------------------------------------------------------
+
+
+def _shared(mac: str, rate_bps: float, message_bits: int, **more) -> dict:
+    broadcast = {"link_model": "shared", "mac": mac, "link_rate_bps": rate_bps, "message_bits": message_bits}
+    return {"broadcast": broadcast | more}
+
+
+@pytest.mark.parametrize(
+    ("mac", "rate_bps", "limit_bits"),
+    [("csma_ca_802154", 250e3, 8 * 127), ("dcf_80211", 6e6, 8 * 4095)],  # aMaxPHYPacketSize; aPSDUMaxLength
+)
+def test_a_frame_longer_than_the_phy_carries_is_refused(mac, rate_bps, limit_bits):
+    """802.15.4-2020 11.3: a PSDU (MAC header, payload, FCS) of at most 127 octets; 802.11-2020
+    17.4.5: at most 4095 with the OFDM PHY. E + header_bits at the limit runs; one bit more is
+    one error naming the key, also when a broadcast_settings event would grow E."""
+    from uavbs_des.models.config import ScenarioError, from_mapping
+
+    header = BroadcastParams().header_bits
+    assert from_mapping(_shared(mac, rate_bps, limit_bits - header)).params.broadcast.copy_bits == limit_bits - header
+    too_long = rf"broadcast.message_bits: a frame of {limit_bits + 1} bits .*\({limit_bits} bits\)"
+    with pytest.raises(ScenarioError, match=too_long):
+        from_mapping(_shared(mac, rate_bps, limit_bits - header + 1))
+    event = {"type": "broadcast_settings", "at_s": 5.0, "message_bits": limit_bits}
+    with pytest.raises(ScenarioError, match=r"events\[0\].message_bits: a frame of"):
+        from_mapping(_shared(mac, rate_bps, 32) | {"events": [event]})
+    # A MAC without a PHY limit takes any E (aloha, with the same frame).
+    assert from_mapping(_shared("aloha", rate_bps, limit_bits)).params.broadcast.message_bits == limit_bits

@@ -36,6 +36,7 @@ from uavbs_des.models.checks import (  # the checkers, also for extensions that 
 from uavbs_des.models.event_types import cross_check, uav_slots
 from uavbs_des.models.generated import replace_block
 from uavbs_des.models.keys import declared_keys
+from uavbs_des.models.mac import mac_class
 from uavbs_des.models.messaging import MESSAGING_POLICIES
 from uavbs_des.models.params import LOSS_MODELS, Params
 
@@ -333,7 +334,32 @@ def _cross_check(s: Scenario) -> Scenario:
         except SubkeyError as e:
             raise ScenarioError(src, "events" + e.subkey, e.message) from None
     s.params  # noqa: B018 - built once, at validation: the actors' typed view of the scenario
+    if link == "shared":
+        _check_frame_size(s)
     return s
+
+
+def _check_frame_size(s: Scenario) -> None:
+    """Every frame on the shared medium, at the start and after each ``broadcast_settings``
+    event that changes E, fits the PSDU its MAC's PHY carries (:attr:`MAC.max_psdu_bits`)."""
+    v, bc = s.values, s.params.broadcast
+    mac = mac_class(v["broadcast.mac"])
+    if mac.max_psdu_bits is None:
+        return
+    position = bc.copy_bits - (bc.message_bits if bc.score_payload_bits is None else bc.score_payload_bits)
+    frames = [("broadcast.message_bits", bc.copy_bits)]
+    for i, ev in enumerate(v.get("events") or []):
+        if ev.get("type") == "broadcast_settings" and ev.get("message_bits") is not None:
+            frames.append((f"events[{i}].message_bits", ev["message_bits"] + position))
+    for key, payload in frames:
+        psdu = payload + bc.header_bits
+        if psdu > mac.max_psdu_bits:
+            raise ScenarioError(
+                s.source,
+                key,
+                f"a frame of {psdu} bits (E {payload} + broadcast.header_bits {bc.header_bits}) exceeds the "
+                f'{mac.max_psdu_bits // 8}-octet PSDU of broadcast.mac = "{mac.name}" ({mac.max_psdu_bits} bits)',
+            )
 
 
 #: The channel.* keys of the al_hourani model, and those it replaces.

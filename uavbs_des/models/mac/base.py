@@ -100,12 +100,16 @@ class MAC:
         listens: Whether the host calls :meth:`medium_busy` and :meth:`medium_idle`.
         detect_s: Delay (s) from a frame's first bit at a station to its CCA reporting busy.
         never_drops: The MAC never gives a frame up.
+        max_psdu_bits: Most bits of a frame's PSDU (MAC header, payload and FCS) its PHY
+            carries; None: no limit. A scenario whose frames exceed it is refused (its
+            standard defines no fragmentation of a broadcast frame).
     """
 
     name: ClassVar[str] = ""
     listens: ClassVar[bool] = False
     detect_s: ClassVar[float] = 0.0
     never_drops: ClassVar[bool] = True
+    max_psdu_bits: ClassVar[int | None] = None
 
     def __init__(self, host: MacHost, node: int, rng: np.random.Generator) -> None:
         self.host, self.node, self.rng = host, node, rng

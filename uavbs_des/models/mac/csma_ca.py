@@ -17,6 +17,8 @@ Constants, in symbols of 16 us (O-QPSK at 2450 MHz: 62.5 ksymbol/s, 4 bits a sym
 * aTurnaroundTime 12 symbols: 11.3 (PHY constants).
 * The PPDU's SHR (4-octet preamble and 1-octet SFD) and 1-octet PHR, 48 bits ahead of the
   PSDU (MAC header, payload and FCS): 12.1.2 (PPDU format).
+* aMaxPHYPacketSize 127 octets, the longest PSDU (the PHR's 7-bit frame length): 11.3 (PHY
+  constants). A scenario whose E plus ``broadcast.header_bits`` exceeds it is refused.
 
 At another rate than 250 kbit/s the symbol is 4 bits at that rate (the PHY's timing scaled).
 """
@@ -39,6 +41,8 @@ MIN_BE, MAX_BE, MAX_CSMA_BACKOFFS = 3, 5, 4
 PHY_OVERHEAD_BITS = 8 * (4 + 1 + 1)
 #: The standard's rate (bit/s): 62.5 ksymbol/s of 4 bits, 802.15.4-2020 12.1.
 RATE_BPS = 250e3
+#: aMaxPHYPacketSize (octets), the longest PSDU, 802.15.4-2020 11.3.
+MAX_PHY_PACKET_OCTETS = 127
 
 
 def symbol_s(rate_bps: float) -> float:
@@ -51,6 +55,7 @@ class CsmaCa802154(MAC):
     """IEEE 802.15.4 unslotted CSMA-CA (module docstring)."""
 
     never_drops = False
+    max_psdu_bits = 8 * MAX_PHY_PACKET_OCTETS
 
     @classmethod
     def airtime_s(cls, payload_bits: int, header_bits: int, rate_bps: float) -> float:

@@ -12,6 +12,8 @@ The constants are those of IEEE Std 802.11-2020 for the OFDM PHY (clause 17) at 
 * TXTIME = T_PREAMBLE (16 us) + T_SIGNAL (4 us) + T_SYM (4 us) x ceil((16 + 8 x LENGTH + 6) /
   N_DBPS), N_DBPS the data bits per OFDM symbol (24 at 6 Mbit/s): 17.4.3 (TXTIME calculation;
   the 16 SERVICE bits and 6 tail bits of 17.3.5.2-17.3.5.3).
+* aPSDUMaxLength 4095 octets, the longest PSDU of the OFDM PHY: 17.4.5 (OFDM PHY
+  characteristics). A scenario whose E plus ``broadcast.header_bits`` exceeds it is refused.
 
 Access (10.3.4.2 basic access, 10.3.4.3 backoff procedure for DCF, 10.3.3 random backoff time):
 
@@ -38,6 +40,8 @@ import math
 
 from uavbs_des.models.mac.base import MAC, Timer, register_mac
 
+#: aPSDUMaxLength of the OFDM PHY (octets), 802.11-2020 17.4.5.
+PSDU_MAX_OCTETS = 4095
 #: aSlotTime (s), 802.11-2020 17.4.5, OFDM at 20 MHz.
 SLOT_S = 9e-6
 #: aSIFSTime (s), 802.11-2020 17.4.5.
@@ -71,6 +75,7 @@ class DCF(MAC):
 
     listens = True
     detect_s = CCA_S
+    max_psdu_bits = 8 * PSDU_MAX_OCTETS
 
     def __init__(self, host, node, rng) -> None:
         super().__init__(host, node, rng)
