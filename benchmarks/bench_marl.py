@@ -62,6 +62,7 @@ import numpy as np
 from uavbs_des.io import shipped
 from uavbs_des.io.atomic import write_atomic
 from uavbs_des.models.config import load_scenario
+from uavbs_des.models.statistics import t_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("paper/static", "paper/dynamic_even_rw")
@@ -534,17 +535,6 @@ def plateau_verdict(rises: Sequence[float]) -> str:
     if mean + h < PLATEAU_RISE:
         return "levelled"
     return "still rising" if mean - h > 0 else "open"
-
-
-def t_interval(x: Sequence[float]) -> tuple[float, float, int]:
-    """(mean, 95 % Student-t half-width, count) over the finite values (scipy's t); the
-    half-width is NaN below two values."""
-    from scipy import stats
-
-    v = np.array([a for a in x if math.isfinite(a)], dtype=float)
-    if len(v) < 2:
-        return (float(v.mean()) if len(v) else math.nan), math.nan, len(v)
-    return float(v.mean()), float(stats.t.ppf(0.975, len(v) - 1)) * float(v.std(ddof=1)) / math.sqrt(len(v)), len(v)
 
 
 def mean_ci(x: Sequence[float], digits: int = 3, signed: bool = False) -> str:

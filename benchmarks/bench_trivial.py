@@ -27,7 +27,7 @@ from uavbs_des.io.atomic import write_atomic
 
 
 def fmt(x: Sequence[float], digits: int = 3, signed: bool = False) -> str:
-    from uavbs_des.trivial import t_interval
+    from uavbs_des.models.statistics import t_interval
 
     mean, h, n = t_interval(x)
     if n == 0:

@@ -20,7 +20,7 @@ which needs no PettingZoo and gives the same numbers (tests/front/test_trivial.p
 an episode is what ``uavbs-des run`` writes (``uavbs_des.run.episode_rows``): the connected
 fraction at placement (every UAV flying holds at its goal) and the energy to it; a seed's value
 is the mean over its episodes that placed. :func:`paired` gives a method's differences from a
-baseline seed by seed, :func:`t_interval` their mean and 95 % Student-t interval.
+baseline seed by seed, :func:`~uavbs_des.models.statistics.t_interval` their mean and 95 % Student-t interval.
 
     from uavbs_des.trivial import evaluate_all, named
     rows = named(evaluate_all(["paper/static"], range(20)))
@@ -228,13 +228,3 @@ def paired(method: Mapping[int, float], baseline: Mapping[int, float]) -> dict[i
         for s in sorted(method)
         if s in baseline and math.isfinite(method[s]) and math.isfinite(baseline[s])
     }
-
-
-def t_interval(x: Iterable[float]) -> tuple[float, float, int]:
-    """(mean, 95 % Student-t half-width, count) of the finite values; NaN half-width below two."""
-    from scipy import stats
-
-    v = np.array([a for a in x if math.isfinite(a)], dtype=float)
-    if len(v) < 2:
-        return (float(v.mean()) if len(v) else math.nan), math.nan, len(v)
-    return float(v.mean()), float(stats.t.ppf(0.975, len(v) - 1)) * float(v.std(ddof=1)) / math.sqrt(len(v)), len(v)

@@ -61,6 +61,7 @@ import numpy as np  # noqa: E402
 from uavbs_des.experiments.sweep import load_sweep, run_sweep  # noqa: E402
 from uavbs_des.io.results import csv_text, write_atomic  # noqa: E402
 from uavbs_des.models.config import ScenarioError, load_scenario, parse_overrides  # noqa: E402
+from uavbs_des.models.statistics import mde, t_interval  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
@@ -364,34 +365,6 @@ def setting_of(key: str) -> Setting:
 # --- statistics ------------------------------------------------------------------------------
 
 
-def t_quantile(p: float, df: int) -> float:
-    """Student's t quantile (scipy: it comes with the baselines' extra, which IS needs)."""
-    from scipy import stats
-
-    return float(stats.t.ppf(p, df))
-
-
-def mean_ci(x: np.ndarray) -> tuple[float, float, int]:
-    """Mean, 95 % Student-t half-width and count over the finite values (NaN: a run that never
-    placed in its evaluation episodes has no placement values)."""
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    n = len(x)
-    if n == 0:
-        return math.nan, math.nan, 0
-    if n < 2:
-        return float(x.mean()), math.nan, 1
-    return float(x.mean()), t_quantile(0.975, n - 1) * float(x.std(ddof=1)) / math.sqrt(n), n
-
-
-def mde(sd: float, n: int, power: float = 0.8) -> float:
-    """Smallest paired effect the seeds could have resolved: the minimum detectable effect of a
-    two-sided paired t test at 5 % with ``power``, (t_{0.975,n-1} + t_{power,n-1}) sd / sqrt(n)."""
-    if n < 2 or not math.isfinite(sd):
-        return math.nan
-    return (t_quantile(0.975, n - 1) + t_quantile(power, n - 1)) * sd / math.sqrt(n)
-
-
 @dataclass(frozen=True)
 class Diff:
     """A paired difference (b - a) over the seeds both have: mean, 95 % half-width, sd, n."""
@@ -429,7 +402,7 @@ def paired(a: dict[str, np.ndarray], b: dict[str, np.ndarray], col: str) -> Diff
     d = d[np.isfinite(d)]
     if len(d) == 0:
         return Diff(math.nan, math.nan, math.nan, 0)
-    m, h, n = mean_ci(d)
+    m, h, n = t_interval(d)
     return Diff(m, h, float(d.std(ddof=1)) if n > 1 else math.nan, n)
 
 
@@ -500,7 +473,7 @@ def cell_rows(p: Plan) -> list[dict[str, Any]]:
                 out.append({"setting": key, "kind": c.kind, "name": c.name, "point": c.label, "seeds": 0})
                 continue
             d = c.data
-            con, tim, en = mean_ci(d[CON]), mean_ci(d[TIM]), mean_ci(d["energy_kj_per_agent"])
+            con, tim, en = t_interval(d[CON]), t_interval(d[TIM]), t_interval(d["energy_kj_per_agent"])
             vg = paired(genie.data, d, CON) if genie.data and c is not genie else None
             vn = paired(none.data, d, CON) if none.data and c is not none else None
             tg = paired(genie.data, d, TIM) if genie.data and c is not genie else None
@@ -678,7 +651,7 @@ def channel_table(p: Plan) -> str:
         for c in cells:
             if c.kind != "series" or c.bits_axis or not (c.data and genie.data):
                 continue
-            age = mean_ci(c.data["score_age_mean_s"]) if "score_age_mean_s" in c.data else (math.nan, math.nan, 0)
+            age = t_interval(c.data["score_age_mean_s"]) if "score_age_mean_s" in c.data else (math.nan, math.nan, 0)
             con, tim = paired(genie.data, c.data, CON), paired(genie.data, c.data, TIM)
             lines.append(
                 f"| {setting_of(key).title} | {c.name} {c.label} | {_effect(con, 100, 'pt', 1)} "
@@ -780,14 +753,14 @@ def pareto_figure(path: Path, p: Plan, col: str, ylabel: str, seeds: int, quick:
         cells = p.cells[key]
         genie, none = ref(cells, GENIE), ref(cells, NONE)
         for c, style, label in ((genie, "-", "genie (perfect, instant)"), (none, "--", "no communication")):
-            m, h, _ = mean_ci(c.data[col]) if c.data else (math.nan, math.nan, 0)
+            m, h, _ = t_interval(c.data[col]) if c.data else (math.nan, math.nan, 0)
             colour = "black" if c is genie else "tab:red"
             ax.axhline(m, color=colour, ls=style, lw=1, label=label)
             if math.isfinite(h):
                 ax.axhspan(m - h, m + h, color=colour, alpha=0.08, lw=0)
         g_bits = bits(genie)
-        ax.plot([g_bits], [mean_ci(genie.data[col])[0]], "k*", ms=9)
-        means = [mean_ci(c.data[col])[:2] for c in cells if c.data and c.kind != "baseline"]
+        ax.plot([g_bits], [t_interval(genie.data[col])[0]], "k*", ms=9)
+        means = [t_interval(c.data[col])[:2] for c in cells if c.data and c.kind != "baseline"]
         for series in SERIES:
             pts = [c for c in cells if c.kind == "series" and c.name == series.name and c.bits_axis and c.data]
             if not pts:
@@ -796,7 +769,7 @@ def pareto_figure(path: Path, p: Plan, col: str, ylabel: str, seeds: int, quick:
                 pts = [genie, *pts]
             pts = sorted(pts, key=bits)
             x = [bits(c) for c in pts]
-            mh = [mean_ci(c.data[col])[:2] for c in pts]
+            mh = [t_interval(c.data[col])[:2] for c in pts]
             colour = COLOURS.get(series.name)
             ax.errorbar(x, [m for m, _ in mh], yerr=[0 if not math.isfinite(h) else h for _, h in mh], fmt="o-",
                         color=colour, ms=4, capsize=2, label=series.name)  # fmt: skip

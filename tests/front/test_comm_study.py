@@ -45,7 +45,7 @@ def test_paired_difference_interval_and_minimum_detectable_effect(study):
     # A seed where either value is NaN (a run that never placed) leaves the pair out.
     b["x"][0] = math.nan  # seed 3
     assert study.paired(a, b, "x").n == 3
-    assert study.mean_ci(np.array([2.0, math.nan]))[::2] == (2.0, 1)
+    assert study.t_interval(np.array([2.0, math.nan]))[::2] == (2.0, 1)
 
 
 def cell(study, kind, name, label, connected, bits, bits_axis=False):

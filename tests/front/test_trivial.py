@@ -15,6 +15,7 @@ from conftest import needs
 
 from uavbs_des.models.config import load_scenario
 from uavbs_des.models.policy import ACTIONS, STATIONARY
+from uavbs_des.models.statistics import t_interval
 from uavbs_des.models.trivial import CONSTANTS, TRIVIAL, moves_allowed, trivial_policies
 from uavbs_des.trivial import (
     Outcome,
@@ -25,7 +26,6 @@ from uavbs_des.trivial import (
     outcomes_csv,
     paired,
     read_outcomes,
-    t_interval,
 )
 
 ROOT = Path(__file__).resolve().parents[2]

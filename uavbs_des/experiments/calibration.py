@@ -13,9 +13,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from uavbs_des.experiments.reproduce_report import mean_sd, t_quantile
+from uavbs_des.experiments.reproduce_report import mean_sd
 from uavbs_des.experiments.reproduce_tasks import Task, execute, run_seeds, scenario_dir
 from uavbs_des.io.results import csv_text, write_atomic
+from uavbs_des.models.statistics import t_quantile
 
 CALIBRATION_COLUMNS = ("sinr_threshold_db", "run", "seed", "connected_fraction", "connected_steady", "es_best_fraction")
 
@@ -102,7 +103,7 @@ def calibration_markdown(rows: list[dict[str, Any]]) -> str:
         cells = []
         for k in ("connected_fraction", "connected_steady", "es_best_fraction"):
             m, sd = mean_sd([100 * r[k] for r in rs])
-            h = t_quantile(len(rs) - 1) * sd / math.sqrt(len(rs)) if len(rs) > 1 else math.nan
+            h = t_quantile(0.975, len(rs) - 1) * sd / math.sqrt(len(rs)) if len(rs) > 1 else math.nan
             cells.append(f"{m:.1f} ± {h:.1f}")
         lines.append(f"| {th:g} | {len(rs)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

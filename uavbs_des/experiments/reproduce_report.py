@@ -28,6 +28,7 @@ from uavbs_des.experiments.paper import (
 from uavbs_des.experiments.reproduce_tasks import RESULT_COLUMNS, Plan, Task
 from uavbs_des.io.results import write_atomic
 from uavbs_des.methods import method_of
+from uavbs_des.models.statistics import t_quantile
 
 AGENT_CURVE_COLUMNS = ("method", "setting", "episode", "phase", "agent", "runs") + tuple(
     f"{k}_{s}" for k in ("reward", "energy_kj", "connected") for s in ("mean", "sd")
@@ -73,13 +74,6 @@ def curves(todo: Sequence[Task], results: Sequence[dict[str, Any]]) -> tuple[lis
     return agent_rows, net_rows
 
 
-def t_quantile(df: int) -> float:
-    """The 0.975 quantile of Student's t with ``df`` degrees of freedom (for a 95 % CI)."""
-    from scipy import stats  # a dependency of scikit-learn (the baselines extra)
-
-    return float(stats.t.ppf(0.975, df))
-
-
 def summarise(rows: list[dict], key: str) -> dict[tuple[str, str], tuple[float, float, int]]:
     """(mean, 95 % CI half-width, n) of column ``key`` per (method, setting), over the runs that
     have a value (a run never placed has none at placement)."""
@@ -91,7 +85,7 @@ def summarise(rows: list[dict], key: str) -> dict[tuple[str, str], tuple[float, 
     out = {}
     for k, v in acc.items():
         m, sd = mean_sd(v)
-        half = t_quantile(len(v) - 1) * sd / math.sqrt(len(v)) if len(v) > 1 else math.nan
+        half = t_quantile(0.975, len(v) - 1) * sd / math.sqrt(len(v)) if len(v) > 1 else math.nan
         out[k] = (m, half, len(v))
     return out
 
@@ -153,7 +147,7 @@ def _paired(rows: list[dict], a: str, b: str, setting: str, key: str, key_b: str
         return None
     d = [va[k] / vb[k] if ratio else va[k] - vb[k] for k in runs]
     m, sd = mean_sd(d)
-    return m, (t_quantile(len(d) - 1) * sd / math.sqrt(len(d)) if len(d) > 1 else math.nan)
+    return m, (t_quantile(0.975, len(d) - 1) * sd / math.sqrt(len(d)) if len(d) > 1 else math.nan)
 
 
 def _pp(x) -> str:

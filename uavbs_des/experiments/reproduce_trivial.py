@@ -23,6 +23,7 @@ from typing import Any
 
 from uavbs_des.experiments.reproduce_tasks import Plan, run_seeds, scenario_dir
 from uavbs_des.models.config import load_scenario
+from uavbs_des.models.statistics import t_interval
 from uavbs_des.models.trivial import CONSTANTS
 
 #: The columns of ``trivial.csv``: one row per (policy, setting, run).
@@ -82,17 +83,13 @@ def _values(rows: Sequence[dict[str, Any]], key: str, name: str, setting: str, c
 
 def _mean_ci(values: Sequence[float], scale: float = 100.0, signed: bool = False) -> str:
     """'mean ± 95 % Student-t half-width' of ``values`` x ``scale`` (the mean alone for one value)."""
-    import numpy as np
-    from scipy import stats  # a dependency of scikit-learn (the baselines extra), as the table's
-
     if not values:
         return ""
-    a = np.asarray(values, dtype=float) * scale
+    mean, half, n = t_interval([v * scale for v in values])
     sign = "+" if signed else ""
-    if len(a) < 2:
-        return f"{a.mean():{sign}.1f}"
-    half = float(stats.t.ppf(0.975, len(a) - 1)) * float(a.std(ddof=1)) / math.sqrt(len(a))
-    return f"{a.mean():{sign}.1f} ± {half:.1f}"
+    if n < 2:
+        return f"{mean:{sign}.1f}"
+    return f"{mean:{sign}.1f} ± {half:.1f}"
 
 
 def best_policy(trivial: Sequence[dict[str, Any]], setting: str) -> str:
