@@ -300,16 +300,17 @@ def curves_figure(results: dict[str, dict], path: Path) -> None:
 def print_learn_table(setting: str, seeds: list[int], got: dict, refs: dict) -> None:
     """The table of :func:`learn`: one row per variant, paired by seed."""
     print(f"\n{setting}, seeds {', '.join(map(str, seeds))}: references at the controller (devices at t = 0)\n")
-    names = ("start", "kmeans", "mozaffari", "hill_climb", "ceiling")
+    names = ("start", "grid", "kmeans", "mozaffari", "hill_climb", "ceiling")
     print("| " + " | ".join(names) + " |\n|" + "---|" * len(names))
     print("| " + " | ".join(_fmt(*_ci([refs[s][k] for s in seeds])) for k in names) + " |\n")
     is_runs = got.get("is_mozaffari", {})
     print(
-        "| variant | seeds | connected at placement | learning minus its start "
+        "| variant | seeds | connected at placement | minus DQLSI's (paired) | learning minus its start "
         "| gap closed, start to hill climb (by seed) | % of IS (Mozaffari) | energy to placement, all UAVs "
         "| energy / IS's | time to placement |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    dqlsi = got.get("dqlsi", {})
     for name, runs in got.items():
         ss = [s for s in seeds if s in runs]
         placed = [runs[s]["placed"] for s in ss]
@@ -325,8 +326,10 @@ def print_learn_table(setting: str, seeds: list[int], got: dict, refs: dict) -> 
         kj = [runs[s]["energy_kj"] for s in ss]
         kj_is = [runs[s]["energy_kj"] / is_runs[s]["energy_kj"] for s in both if is_runs[s]["energy_kj"] > 0]
         t = [runs[s]["time_s"] for s in ss]
+        paired = [runs[s]["placed"] - dqlsi[s]["placed"] for s in ss if s in dqlsi]
+        vs = "--" if name == "dqlsi" else _fmt(*_ci(paired), unit=" points", sign="+")
         print(
-            f"| {name} | {len(ss)} | {_fmt(*_ci(placed))} | {_fmt(*_ci(gain), unit=' points', sign='+')} | "
+            f"| {name} | {len(ss)} | {_fmt(*_ci(placed))} | {vs} | {_fmt(*_ci(gain), unit=' points', sign='+')} | "
             f"{gap} | {_fmt(*_ci(of_is), digits=0)} | {_fmt(*_ci(kj), 1.0, ' kJ', 0)} | "
             f"{_fmt(*_ci(kj_is), 1.0, ' x', 2)} | {_fmt(*_ci(t), 1.0, ' s', 0)} |",
             flush=True,

@@ -81,8 +81,10 @@ def test_the_setting_runs_through_the_cli(name: str, tmp_path: Path):
 def test_the_learners_table_pairs_by_seed_and_closes_the_gap_by_hand(capsys):
     needs("scipy")
     mod = _script()
-    refs = {1: {"start": 0.4, "kmeans": 0.5, "mozaffari": 0.6, "hill_climb": 0.9, "ceiling": 1.0},
-            2: {"start": 0.5, "kmeans": 0.5, "mozaffari": 0.6, "hill_climb": 0.7, "ceiling": 1.0}}  # fmt: skip
+    refs = {
+        s: {"start": a, "grid": a, "kmeans": 0.5, "mozaffari": 0.6, "hill_climb": h, "ceiling": 1.0}
+        for s, a, h in ((1, 0.4, 0.9), (2, 0.5, 0.7))
+    }
     run = {"time_s": 30.0, "curve": []}
     got = {
         "dqlsi": {1: {**run, "placed": 0.65, "start": 0.4, "energy_kj": 100.0},
@@ -91,11 +93,15 @@ def test_the_learners_table_pairs_by_seed_and_closes_the_gap_by_hand(capsys):
                          2: {**run, "placed": 0.5, "start": 0.5, "energy_kj": 40.0}},
     }  # fmt: skip
     mod.print_learn_table("x", [1, 2], got, refs)
-    row = next(r for r in capsys.readouterr().out.splitlines() if r.startswith("| dqlsi |"))
+    out = capsys.readouterr().out
+    row = next(r for r in out.splitlines() if r.startswith("| dqlsi |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     # placed (65 + 60) / 2; gain (+25, +10) -> +17.5; gap closed (25 + 10) / (50 + 20), by seed 50 and 50 %;
     # of IS (100 %, 120 %) -> 110 %; energy 80 kJ; energy / IS's (2, 1.5) -> 1.75 x
-    assert cells[1] == "2" and cells[2].startswith("62.5 ± ") and cells[3].startswith("+17.5 ± ")
-    assert cells[4] == "50 % (50 to 50)" and cells[5].startswith("110 ± ")
-    assert cells[6].startswith("80 ± ") and cells[7].startswith("1.75 ± ")
+    assert cells[1] == "2" and cells[2].startswith("62.5 ± ") and cells[3] == "--" and cells[4].startswith("+17.5 ± ")
+    assert cells[5] == "50 % (50 to 50)" and cells[6].startswith("110 ± ")
+    assert cells[7].startswith("80 ± ") and cells[8].startswith("1.75 ± ")
+    # IS (Mozaffari) against DQLSI, paired: (65 - 65, 50 - 60) -> -5 points
+    other = next(r for r in out.splitlines() if r.startswith("| is_mozaffari |"))
+    assert [c.strip() for c in other.strip("|").split("|")][3].startswith("-5.0 ± ")
     assert math.isnan(mod._ci([math.nan])[0])
