@@ -291,7 +291,7 @@ def curves_figure(results: dict[str, dict], path: Path) -> None:
         ax.set_ylabel("connected at placement (%)")
         ax.set_ylim(0, 105)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, loc="lower right")
+        ax.legend(fontsize=6, loc="best", framealpha=0.8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
