@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 from conftest import needs
 
+from uavbs_des.models.statistics import t_interval
+
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "benchmarks" / "bench_marl.py"
 
@@ -264,9 +266,9 @@ def test_the_paired_differences_are_by_seed_and_drawn():
     assert greedy.keys() == {0, 1}  # seed 2 has no DQLSI run to pair with
     assert greedy[0] == pytest.approx(5.0) and greedy[1] == pytest.approx(-10.0)
     assert bench.paired_points(rows, "paper/static", "ippo", "eval_sampled") == pytest.approx({0: 10.0})
-    mean, half, n = bench.t_interval(list(greedy.values()))
+    mean, half, n = t_interval(list(greedy.values()))
     assert (mean, n) == (pytest.approx(-2.5), 2) and half == pytest.approx(12.706 * 10.607 / 2**0.5, rel=1e-3)
-    assert math.isnan(bench.t_interval([1.0])[1])
+    assert math.isnan(t_interval([1.0])[1])
     assert bench.paired_png(rows).startswith(b"\x89PNG")
 
 
