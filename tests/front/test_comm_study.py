@@ -105,7 +105,8 @@ def test_a_sweep_file_names_its_scenario_relative_to_itself_so_a_moved_tree_resu
     # A copy of the scenarios with a runs folder beside them; the sweep file is written there,
     # then the whole tree moves: the sweep reads the moved tree's scenario, with the same points.
     shutil.copytree(ROOT / "scenarios", tmp_path / "a" / "scenarios")
-    monkeypatch.setattr(study, "HERE", tmp_path / "a" / "scenarios" / "studies")
+    # The study's definition (comm_plan.py, the script's sibling) names the scenarios from HERE.
+    monkeypatch.setattr(sys.modules["comm_plan"], "HERE", tmp_path / "a" / "scenarios" / "studies")
     setting, cells = study.setting_of("paper"), study.plan(quick=True).cells["paper"][:2]
     runs = tmp_path / "a" / "runs" / "paper"
     runs.mkdir(parents=True)
@@ -156,7 +157,7 @@ def test_the_confirmation_reads_fresh_seeds_against_the_study_and_pools_both(stu
 
 def test_a_point_that_does_not_validate_is_an_error_of_the_study(study, monkeypatch):
     bad = study.Series("bad", ({"broadcast.policy": "nowhere"},), "broadcast.policy")
-    monkeypatch.setattr(study, "SERIES", (*study.SERIES, bad))
+    monkeypatch.setattr(sys.modules["comm_plan"], "SERIES", (*study.SERIES, bad))  # the definition, comm_plan.py
     with pytest.raises(study.ScenarioError, match="series bad"):
         study.plan({"paper"})
 
