@@ -4,7 +4,7 @@
         [--scheduler tcp://HOST:8786] [--quick] [--settings a,b] [--set KEY=VALUE ...]
         [--figures DIR] [--doc docs/STUDY-COMM.md] [--no-run] [--plan] [--confirm]
 
-The study is the definition below: **settings** (a shipped scenario each, under
+The study is the definition in comm_plan.py: **settings** (a shipped scenario each, under
 ``scenarios/studies/``), the two **references** run at every setting (no communication at all,
 and the paper's genie: perfect, instant broadcasts), the **series** of points read against them
 (a messaging policy at several bit budgets, the delay with agents out of step, ...), and the
