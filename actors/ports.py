@@ -12,7 +12,7 @@ that the world holds as a more specific type (its channel, its UAVs) are read-on
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import simpy
@@ -179,3 +179,13 @@ class ControllerWorld(Fleet, Protocol):
 
     @property
     def uavs(self) -> Sequence[Any]: ...
+
+
+@runtime_checkable
+class JoinsWorld(Protocol):
+    """A policy whose episode needs an actor of its own (a baseline's central controller): the
+    world calls :meth:`join_world` once, when the episode is built, and keeps what the first
+    returns as ``world.controller``."""
+
+    def join_world(self, world: Any) -> Any:
+        """Start the policy's own actor in ``world`` (an :class:`actors.world.World`) and return it."""

@@ -29,10 +29,11 @@ import simpy
 
 from actors.battery import RECOMPUTE, Battery, Depleted, PowerProfile
 from actors.broadcast import Inbox
+from actors.deferred import Deferred
 from actors.ports import UAVWorld
 from actors.timing import Late
 from uavbs_des.models.messaging import Gate
-from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, Observation, Policy
+from uavbs_des.models.policy import ACTION_UNIT, STATIONARY, GoalAware, Observation, Policy
 from uavbs_des.models.reward import flying_total
 from uavbs_des.models.sensing import received_distances
 from uavbs_des.models.streams import stream
@@ -128,8 +129,10 @@ class UAV:
         self.at_goal = False
         #: e_t of its latest step (J; learning.energy_term), for a team reward; NaN before its first.
         self.energy_term_j = math.nan
-        self._goal_reached = getattr(policy, "goal_reached", None)  # optional: without it, never
-        self._until_ready = getattr(policy, "until_ready", None)  # optional: actors.deferred.Deferred
+        # Optional hooks, declared protocols: without a goal rule a UAV never holds; a Deferred
+        # policy's decisions may wait for a message.
+        self._goal_reached = policy.goal_reached if isinstance(policy, GoalAware) else None
+        self._until_ready = policy.until_ready if isinstance(policy, Deferred) else None
         self._box = tuple(zip(world.lower.tolist(), world.upper.tolist(), strict=True))  # (lower, upper) per axis (m)
         self.process = self.env.process(self._run())
 

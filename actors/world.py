@@ -20,6 +20,7 @@ from actors.broadcast import BroadcastChannel
 from actors.devices import DeviceField
 from actors.events import EventRunner, UAVSlot
 from actors.monitor import Monitor
+from actors.ports import JoinsWorld
 from actors.uav import UAV
 from uavbs_des.models.downlink import serve
 from uavbs_des.models.energy import propulsion_power
@@ -168,7 +169,7 @@ class World:
             self.uavs.append(UAVSlot(self, j, policies[j], Battery(p.uavs.battery_j)))
         self.monitor = Monitor(self, p.metrics.sample_period_s, p.metrics.area_cell_m)
         # A baseline's policies start their central controller in the episode (actors/baselines/).
-        joined = [p.join_world(self) for p in policies if hasattr(p, "join_world")]
+        joined = [p.join_world(self) for p in policies if isinstance(p, JoinsWorld)]
         self.controller = joined[0] if joined else None
         # As simpy.AllOf over the UAV processes, but also waiting for the UAVs that join.
         self.done = self.env.event()

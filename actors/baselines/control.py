@@ -411,7 +411,7 @@ class Controller:
         return np.array([self.latest[int(j)].position_m for j in live]).reshape(len(live), 3)
 
     def energy_now_j(self) -> float:
-        return float(sum(u.record.energy_j for u in self.world.uavs if hasattr(u, "record")))
+        return float(sum(u.record.energy_j for u in self.world.uavs))  # a slot yet to join: an empty record
 
     def episode_stats(self) -> dict[str, Any]:
         return {"episode": self.world.episode, **self.link.stats()}
@@ -438,4 +438,4 @@ def team_policies(config: Params, seed: int, n_slots: int, controller: type[Cont
 
 def team_of(policies: list[Any]) -> Team | None:
     """The team of a baseline's policies (None for DQLSI's)."""
-    return getattr(policies[0], "team", None) if policies else None
+    return policies[0].team if policies and isinstance(policies[0], CommandedPolicy) else None

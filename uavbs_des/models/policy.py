@@ -2,15 +2,15 @@
 
 The UAV actor (``actors.uav``) builds an :class:`Observation` at each decision, asks its
 policy for one of the seven :data:`ACTIONS`, flies it, computes the reward, asks the policy
-whether it has reached its goal (:meth:`Policy.goal_reached`) and hands the transition back
-with :meth:`Policy.learn`. DQLSI (:mod:`uavbs_des.models.qlearning`) is one policy;
+whether it has reached its goal (:meth:`GoalAware.goal_reached`, if the policy has one) and
+hands the transition back with :meth:`Policy.learn`. DQLSI (:mod:`uavbs_des.models.qlearning`) is one policy;
 the baselines and external learners (through the PettingZoo environment) plug in the same way.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -74,7 +74,14 @@ class Policy(Protocol):
     def learn(self, obs: Observation, action: int, reward: float, next_obs: Observation) -> None:
         """One transition (terminal when ``next_obs.at_goal``); ignored in evaluation episodes."""
 
+
+@runtime_checkable
+class GoalAware(Protocol):
+    """A policy that can reach a goal (DQLSI's goal rule, the baselines' placements); a policy
+    that does not implement it never reaches one. The UAV actor checks for it once, when the
+    UAV is built."""
+
     def goal_reached(self, obs: Observation) -> bool:
-        """Optional: whether the agent is at its goal after the decision that led to ``obs``
-        (called once per decision, before :meth:`learn`); from then on the UAV holds (see
-        ``actors.uav``). A policy without this method never reaches a goal."""
+        """Whether the agent is at its goal after the decision that led to ``obs`` (called once
+        per decision, before :meth:`Policy.learn`); from then on the UAV holds (see
+        ``actors.uav``)."""
