@@ -107,8 +107,32 @@ def test_the_declarations_live_on_fields_only():
             if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "key":
                 assert id(n) in on_fields, f"{path}:{n.lineno}: key() outside a class field"
                 n_keys += 1
-    builtin_model_keys = set(mobility.scenario_keys(mobility.BUILT_INS))
+    builtin_model_keys = set(mobility.scenario_keys(mobility.BUILT_INS)) | set(_model_params())
     assert n_keys == len(SCHEMA) - len(builtin_model_keys)  # the scan sees every declaration
+
+
+def _model_params() -> dict:
+    """The keys the messaging policies and the MACs declare in their own classes (``params``)."""
+    from uavbs_des.models.mac import MACS
+    from uavbs_des.models.messaging import MESSAGING_POLICIES
+
+    return {k: p for reg in (MESSAGING_POLICIES, MACS) for cls in reg.values() for k, p in cls.params.items()}
+
+
+def test_a_messaging_policys_and_a_macs_keys_are_their_own_declarations():
+    """on_change, quantised, every_k, learned and np_csma declare their keys in their own
+    classes; the sections' fields only refer to them (the same Param object), and each policy's
+    ``keys`` are its declarations."""
+    from uavbs_des.models.messaging import MESSAGING_POLICIES
+
+    declared = _model_params()
+    broadcast = ("change_threshold", "heartbeat_s", "score_bits", "period_steps", "backoff_slot_s", "cw_min")
+    expected = {*(f"broadcast.{k}" for k in broadcast), "broadcast.retry_limit", "learning.bit_cost"}
+    assert expected <= set(declared)
+    for key, param in declared.items():
+        assert SCHEMA[key] is param, key
+    for cls in MESSAGING_POLICIES.values():
+        assert cls.keys == tuple(cls.params)
 
 
 def test_a_mobility_models_keys_are_its_own_declarations():

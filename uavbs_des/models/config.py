@@ -36,7 +36,7 @@ from uavbs_des.models.checks import (  # the checkers, also for extensions that 
 from uavbs_des.models.event_types import cross_check, uav_slots
 from uavbs_des.models.generated import replace_block
 from uavbs_des.models.keys import declared_keys
-from uavbs_des.models.mac import mac_class
+from uavbs_des.models.mac import MACS, mac_class
 from uavbs_des.models.messaging import MESSAGING_POLICIES
 from uavbs_des.models.params import LOSS_MODELS, Params
 
@@ -98,18 +98,18 @@ SINR_KEYS = (
     "broadcast.frequency_hz",
     "broadcast.cs_threshold_dbm",
 )
-#: Keys of the shared medium, refused (away from their defaults) by the other link models.
-SHARED_KEYS = (
-    "broadcast.header_bits",
-    "broadcast.mac",
-    "broadcast.backoff_slot_s",
-    "broadcast.cw_min",
-    "broadcast.retry_limit",
-    "broadcast.reception",
-    *SINR_KEYS,
-)
-#: Keys of non-persistent CSMA, refused by the other MACs (the standards' MACs use their constants).
-CSMA_KEYS = ("broadcast.backoff_slot_s", "broadcast.cw_min", "broadcast.retry_limit")
+
+
+def mac_keys() -> tuple[str, ...]:
+    """Every scenario key owned by a MAC (declared in its class's ``params``: np_csma's backoff),
+    in the registry's order: another MAC refuses it off its default (the standards' MACs use
+    their constants)."""
+    return tuple(k for cls in MACS.values() for k in cls.params if k in SCHEMA)
+
+
+def shared_keys() -> tuple[str, ...]:
+    """Keys of the shared medium, refused (away from their defaults) by the other link models."""
+    return ("broadcast.header_bits", "broadcast.mac", *mac_keys(), "broadcast.reception", *SINR_KEYS)
 
 
 def messaging_keys() -> set[str]:
@@ -286,13 +286,15 @@ def _cross_check(s: Scenario) -> Scenario:
     if link in ("queue", "shared") and v["broadcast.link_rate_bps"] == math.inf:
         raise ScenarioError(src, "broadcast.link_model", f'"{link}" needs a finite broadcast.link_rate_bps')
     if link != "shared":
-        for key in SHARED_KEYS:
+        for key in shared_keys():
             if v[key] != SCHEMA[key].default:
                 raise ScenarioError(src, key, 'applies to broadcast.link_model = "shared" only')
-    elif v["broadcast.mac"] != "np_csma":
-        for key in CSMA_KEYS:
-            if v[key] != SCHEMA[key].default:
-                raise ScenarioError(src, key, 'applies to broadcast.mac = "np_csma" only')
+    else:
+        own = mac_class(v["broadcast.mac"]).params
+        for key in mac_keys():
+            if key not in own and v[key] != SCHEMA[key].default:
+                owners = " or ".join(f'"{n}"' for n, cls in MACS.items() if key in cls.params)
+                raise ScenarioError(src, key, f"applies to broadcast.mac = {owners} only")
     if link == "shared" and v["broadcast.reception"] != "sinr":
         for key in SINR_KEYS:
             if v[key] != SCHEMA[key].default:

@@ -25,10 +25,13 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
+from uavbs_des.models.checks import Param, integer, number
+from uavbs_des.models.keys import DEVICES_MAX, OURS, PAPER_IV, STEPS_MAX, TIME_MAX_S
 from uavbs_des.models.qlearning import epsilon_at
 from uavbs_des.models.registry import Registry
 
@@ -60,12 +63,21 @@ class MessagingPolicy:
     """A way of sending; subclass, register with :func:`register_messaging`.
 
     Attributes:
-        keys: The scenario keys only this policy uses (``broadcast.change_threshold``, ...);
-            any other policy refuses them at a value other than their default.
+        params: The scenario keys only this policy uses, declared here (dotted key ->
+            :class:`~uavbs_des.models.checks.Param`: checker, default, unit, meaning, source);
+            the section's dataclass takes each as a field with
+            :func:`uavbs_des.models.keys.shared`, as for a mobility model's keys. Any other
+            policy refuses them at a value other than their default.
+        keys: Their names (derived from :attr:`params`).
     """
 
     name: ClassVar[str] = ""
+    params: ClassVar[Mapping[str, Param]] = {}
     keys: ClassVar[tuple[str, ...]] = ()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.keys = tuple(cls.params)
 
     def __init__(self, broadcast: Any, learning: Any, max_devices: int) -> None:
         self.broadcast, self.learning, self.max_devices = broadcast, learning, max_devices
@@ -97,7 +109,15 @@ class Always(MessagingPolicy):
 class EveryK(MessagingPolicy):
     """Every ``broadcast.period_steps``-th decision (the agent applies the period)."""
 
-    keys = ("broadcast.period_steps",)
+    params = {
+        "broadcast.period_steps": Param(
+            integer(1, STEPS_MAX),
+            1,
+            "step",
+            "every_k: an agent broadcasts every k-th decision (1 with every other policy).",
+            PAPER_IV,
+        ),
+    }
 
 
 # --- on_change -----------------------------------------------------------------------------
@@ -126,7 +146,22 @@ class OnChangeGate(Gate):
 class OnChange(MessagingPolicy):
     """Event-triggered: send when the score moved enough, or as a heartbeat."""
 
-    keys = ("broadcast.change_threshold", "broadcast.heartbeat_s")
+    params = {
+        "broadcast.change_threshold": Param(
+            number(0, DEVICES_MAX, lo_open=True),
+            1.0,
+            "device",
+            "on_change: a send when the score has moved by at least this since the last send (ours: any change).",
+            OURS,
+        ),
+        "broadcast.heartbeat_s": Param(
+            number(0, TIME_MAX_S, lo_open=True),
+            10.0,
+            "s",
+            "on_change: a send after this long without one (ours: ten decision periods).",
+            OURS,
+        ),
+    }
 
     def gate(self, agent: int, rng: np.random.Generator | None) -> Gate:
         return OnChangeGate(self.broadcast.change_threshold, self.broadcast.heartbeat_s)
@@ -162,7 +197,16 @@ class QuantisedGate(Gate):
 class Quantised(MessagingPolicy):
     """The score in ``broadcast.score_bits`` bits: E follows from it."""
 
-    keys = ("broadcast.score_bits",)
+    params = {
+        "broadcast.score_bits": Param(
+            integer(1, 32),
+            8,
+            "bit",
+            "quantised: the score in this many bits over [0, uavs.max_devices]; E = score_bits (ours: "
+            "8 bits, a step of 150 / 255 devices).",
+            OURS,
+        ),
+    }
 
     def payload_bits(self) -> int:
         return self.broadcast.score_bits
@@ -253,7 +297,16 @@ class LearnedGate(Gate):
 class Learned(MessagingPolicy):
     """Each agent learns when to send (its own send/skip Q table), at a cost per bit."""
 
-    keys = ("learning.bit_cost",)
+    params = {
+        "learning.bit_cost": Param(
+            number(0, 1e6),
+            0.0,
+            "1/bit",
+            "broadcast.policy = learned: reward lost per bit sent, in the send/skip gate's reward (Eq. 8 minus "
+            "bit_cost x bits).",
+            OURS,
+        ),
+    }
 
     def gate(self, agent: int, rng: np.random.Generator | None) -> Gate:
         if rng is None:

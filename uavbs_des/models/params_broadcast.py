@@ -11,18 +11,17 @@ from uavbs_des.models.constants import POSITION_BITS
 from uavbs_des.models.keys import (
     BITS_MAX,
     DELAY,
-    DEVICES_MAX,
     OURS,
     PAPER_IV,
     PROBABILITY,
     RANGE_MAX_M,
-    STEPS_MAX,
-    TIME_MAX_S,
     key,
+    shared,
 )
 from uavbs_des.models.link import LINK_MODELS
 from uavbs_des.models.mac import mac_name
-from uavbs_des.models.messaging import messaging_name
+from uavbs_des.models.mac.np_csma import NonPersistentCSMA
+from uavbs_des.models.messaging import EveryK, OnChange, Quantised, messaging_name
 from uavbs_des.models.reception import RECEPTIONS
 
 #: Models of broadcast losses: independent per copy, or bursty (Gilbert-Elliott).
@@ -132,21 +131,9 @@ class BroadcastParams:
         "tdma (one slot per UAV); docs/MODEL.md.",
         OURS,
     )
-    backoff_slot_s: float = key(number(1e-9, 1.0), 9e-6, "s", "np_csma: backoff slot (802.11 OFDM PHY: 9 us).", OURS)
-    cw_min: int = key(
-        integer(1, 1_000_000),
-        16,
-        "slot",
-        "np_csma: first backoff window, doubled at each busy sense (802.11 OFDM: CWmin + 1 = 16).",
-        OURS,
-    )
-    retry_limit: int = key(
-        integer(0, 30),
-        7,
-        "",
-        "np_csma: busy senses retried before a frame is given up (802.11 short retry limit: 7).",
-        OURS,
-    )
+    backoff_slot_s: float = shared(NonPersistentCSMA.params["broadcast.backoff_slot_s"])
+    cw_min: int = shared(NonPersistentCSMA.params["broadcast.cw_min"])
+    retry_limit: int = shared(NonPersistentCSMA.params["broadcast.retry_limit"])
     reception: str = key(
         choice(*RECEPTIONS),
         "disc",
@@ -192,35 +179,10 @@ class BroadcastParams:
         "period_steps), on_change, quantised or learned (docs/MODEL.md).",
         PAPER_IV,
     )
-    change_threshold: float = key(
-        number(0, DEVICES_MAX, lo_open=True),
-        1.0,
-        "device",
-        "on_change: a send when the score has moved by at least this since the last send (ours: any change).",
-        OURS,
-    )
-    heartbeat_s: float = key(
-        number(0, TIME_MAX_S, lo_open=True),
-        10.0,
-        "s",
-        "on_change: a send after this long without one (ours: ten decision periods).",
-        OURS,
-    )
-    score_bits: int = key(
-        integer(1, 32),
-        8,
-        "bit",
-        "quantised: the score in this many bits over [0, uavs.max_devices]; E = score_bits (ours: "
-        "8 bits, a step of 150 / 255 devices).",
-        OURS,
-    )
-    period_steps: int = key(
-        integer(1, STEPS_MAX),
-        1,
-        "step",
-        "every_k: an agent broadcasts every k-th decision (1 with every other policy).",
-        PAPER_IV,
-    )
+    change_threshold: float = shared(OnChange.params["broadcast.change_threshold"])
+    heartbeat_s: float = shared(OnChange.params["broadcast.heartbeat_s"])
+    score_bits: int = shared(Quantised.params["broadcast.score_bits"])
+    period_steps: int = shared(EveryK.params["broadcast.period_steps"])
     max_age_s: float = key(
         number(0, 1e9, lo_open=True, inf_ok=True),
         math.inf,

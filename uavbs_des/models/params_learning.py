@@ -21,7 +21,9 @@ from uavbs_des.models.keys import (
     RANGE_MAX_M,
     STEPS_MAX,
     key,
+    shared,
 )
+from uavbs_des.models.messaging import Learned
 from uavbs_des.models.qlearning import EPSILON_SCHEDULES, NEIGHBOUR_STATES
 from uavbs_des.models.reward import reward_name
 
@@ -137,14 +139,7 @@ class LearningParams:
         "locality state: most neighbours counted per distance bin (more count as this).",
         OURS,
     )
-    bit_cost: float = key(
-        number(0, 1e6),
-        0.0,
-        "1/bit",
-        "broadcast.policy = learned: reward lost per bit sent, in the send/skip gate's reward (Eq. 8 minus "
-        "bit_cost x bits).",
-        OURS,
-    )
+    bit_cost: float = shared(Learned.params["learning.bit_cost"])
     cooperation_range_m: float = key(
         number(0, RANGE_MAX_M, lo_open=True, inf_ok=True),
         math.inf,

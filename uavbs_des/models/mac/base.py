@@ -10,9 +10,10 @@ Everything here is pure Python on instants (s): no SimPy, no UAV.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
+from uavbs_des.models.checks import Param
 from uavbs_des.models.registry import Registry
 
 if TYPE_CHECKING:
@@ -103,6 +104,9 @@ class MAC:
         max_psdu_bits: Most bits of a frame's PSDU (MAC header, payload and FCS) its PHY
             carries; None: no limit. A scenario whose frames exceed it is refused (its
             standard defines no fragmentation of a broadcast frame).
+        params: The scenario keys only this MAC uses, declared here (dotted key ->
+            :class:`~uavbs_des.models.checks.Param`); ``BroadcastParams`` takes each as a field
+            with :func:`uavbs_des.models.keys.shared`. Another MAC refuses them off their default.
     """
 
     name: ClassVar[str] = ""
@@ -110,6 +114,7 @@ class MAC:
     detect_s: ClassVar[float] = 0.0
     never_drops: ClassVar[bool] = True
     max_psdu_bits: ClassVar[int | None] = None
+    params: ClassVar[Mapping[str, Param]] = {}
 
     def __init__(self, host: MacHost, node: int, rng: np.random.Generator) -> None:
         self.host, self.node, self.rng = host, node, rng

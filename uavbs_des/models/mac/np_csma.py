@@ -11,6 +11,8 @@ standard's MAC: 802.11's is :mod:`uavbs_des.models.mac.dcf`, 802.15.4's
 
 from __future__ import annotations
 
+from uavbs_des.models.checks import Param, integer, number
+from uavbs_des.models.keys import OURS
 from uavbs_des.models.mac.base import MAC, register_mac
 
 
@@ -31,6 +33,25 @@ class NonPersistentCSMA(MAC):
     """Non-persistent CSMA (Kleinrock & Tobagi 1975): sense; idle, send; busy, back off."""
 
     never_drops = False
+    params = {
+        "broadcast.backoff_slot_s": Param(
+            number(1e-9, 1.0), 9e-6, "s", "np_csma: backoff slot (802.11 OFDM PHY: 9 us).", OURS
+        ),
+        "broadcast.cw_min": Param(
+            integer(1, 1_000_000),
+            16,
+            "slot",
+            "np_csma: first backoff window, doubled at each busy sense (802.11 OFDM: CWmin + 1 = 16).",
+            OURS,
+        ),
+        "broadcast.retry_limit": Param(
+            integer(0, 30),
+            7,
+            "",
+            "np_csma: busy senses retried before a frame is given up (802.11 short retry limit: 7).",
+            OURS,
+        ),
+    }
 
     def offer(self) -> None:
         self._senses = 0
