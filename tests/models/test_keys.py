@@ -112,22 +112,26 @@ def test_the_declarations_live_on_fields_only():
 
 
 def _model_params() -> dict:
-    """The keys the messaging policies and the MACs declare in their own classes (``params``)."""
+    """The keys the messaging policies and the MACs declare in their own classes (``params``),
+    and the sinr reception in its module (``SINR_PARAMS``)."""
     from uavbs_des.models.mac import MACS
     from uavbs_des.models.messaging import MESSAGING_POLICIES
+    from uavbs_des.models.reception import SINR_PARAMS
 
-    return {k: p for reg in (MESSAGING_POLICIES, MACS) for cls in reg.values() for k, p in cls.params.items()}
+    own = {k: p for reg in (MESSAGING_POLICIES, MACS) for cls in reg.values() for k, p in cls.params.items()}
+    return own | SINR_PARAMS
 
 
 def test_a_messaging_policys_and_a_macs_keys_are_their_own_declarations():
     """on_change, quantised, every_k, learned and np_csma declare their keys in their own
-    classes; the sections' fields only refer to them (the same Param object), and each policy's
-    ``keys`` are its declarations."""
+    classes, the sinr reception in its module; the sections' fields only refer to them (the
+    same Param object), and each policy's ``keys`` are its declarations."""
     from uavbs_des.models.messaging import MESSAGING_POLICIES
 
     declared = _model_params()
     broadcast = ("change_threshold", "heartbeat_s", "score_bits", "period_steps", "backoff_slot_s", "cw_min")
-    expected = {*(f"broadcast.{k}" for k in broadcast), "broadcast.retry_limit", "learning.bit_cost"}
+    sinr = ("tx_power_dbm", "noise_dbm", "sinr_threshold_db", "frequency_hz", "cs_threshold_dbm")
+    expected = {*(f"broadcast.{k}" for k in (*broadcast, *sinr)), "broadcast.retry_limit", "learning.bit_cost"}
     assert expected <= set(declared)
     for key, param in declared.items():
         assert SCHEMA[key] is param, key

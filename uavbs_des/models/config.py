@@ -39,6 +39,7 @@ from uavbs_des.models.keys import declared_keys
 from uavbs_des.models.mac import MACS, mac_class
 from uavbs_des.models.messaging import MESSAGING_POLICIES
 from uavbs_des.models.params import LOSS_MODELS, Params
+from uavbs_des.models.reception import SINR_PARAMS
 
 #: The built-in mobility models; others register themselves (uavbs_des.models.mobility)
 MOBILITY_MODELS = mobility.BUILT_INS
@@ -90,14 +91,8 @@ STATE_BOXES_MAX = 65_535
 
 
 _BUILT_IN_MODEL_KEYS = frozenset(mobility.scenario_keys(MOBILITY_MODELS))
-#: Keys of SINR reception, refused with broadcast.reception = "disc".
-SINR_KEYS = (
-    "broadcast.tx_power_dbm",
-    "broadcast.noise_dbm",
-    "broadcast.sinr_threshold_db",
-    "broadcast.frequency_hz",
-    "broadcast.cs_threshold_dbm",
-)
+#: Keys of SINR reception (declared in uavbs_des.models.reception), refused with broadcast.reception = "disc".
+SINR_KEYS = tuple(SINR_PARAMS)
 
 
 def mac_keys() -> tuple[str, ...]:

@@ -22,7 +22,7 @@ from uavbs_des.models.link import LINK_MODELS
 from uavbs_des.models.mac import mac_name
 from uavbs_des.models.mac.np_csma import NonPersistentCSMA
 from uavbs_des.models.messaging import EveryK, OnChange, Quantised, messaging_name
-from uavbs_des.models.reception import RECEPTIONS
+from uavbs_des.models.reception import RECEPTIONS, SINR_PARAMS
 
 #: Models of broadcast losses: independent per copy, or bursty (Gilbert-Elliott).
 LOSS_MODELS = ("iid", "gilbert_elliott")
@@ -142,35 +142,11 @@ class BroadcastParams:
         "while its SINR stays above sinr_threshold_db; free-space path loss, capture; docs/MODEL.md).",
         OURS,
     )
-    tx_power_dbm: float = key(
-        number(-50.0, 60.0), 20.0, "dBm", "sinr: transmit power of the UAVs' broadcast radio (ours: 100 mW).", OURS
-    )
-    noise_dbm: float = key(
-        number(-200.0, 0.0),
-        -91.0,
-        "dBm",
-        "sinr: receiver noise (kTB over 20 MHz, -101 dBm, and the 10 dB noise figure behind 802.11-2020 17.3.10.2).",
-        OURS,
-    )
-    sinr_threshold_db: float = key(
-        number(-30.0, 60.0),
-        9.0,
-        "dB",
-        "sinr: lowest SINR at which a frame is received (802.11 OFDM 6 Mbit/s: its -82 dBm minimum "
-        "sensitivity, 17.3.10.2, over the -91 dBm noise).",
-        OURS,
-    )
-    frequency_hz: float = key(
-        number(1e6, 1e12), 2.437e9, "Hz", "sinr: carrier of the broadcast radio (ours: 2.4 GHz channel 6).", OURS
-    )
-    cs_threshold_dbm: float = key(
-        number(-200.0, 60.0),
-        -82.0,
-        "dBm",
-        "sinr: carrier sense senses a frame received at this power or more (802.11 OFDM preamble "
-        "detection, 802.11-2020 17.3.10.6).",
-        OURS,
-    )
+    tx_power_dbm: float = shared(SINR_PARAMS["broadcast.tx_power_dbm"])
+    noise_dbm: float = shared(SINR_PARAMS["broadcast.noise_dbm"])
+    sinr_threshold_db: float = shared(SINR_PARAMS["broadcast.sinr_threshold_db"])
+    frequency_hz: float = shared(SINR_PARAMS["broadcast.frequency_hz"])
+    cs_threshold_dbm: float = shared(SINR_PARAMS["broadcast.cs_threshold_dbm"])
     policy: str = key(
         messaging_name,
         "always",

@@ -20,6 +20,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from uavbs_des.models.checks import Param, number
+from uavbs_des.models.keys import OURS
+
 #: Speed of light (m/s).
 C_MPS = 299_792_458.0
 #: Shortest distance of the path loss (m): the far field of the antennas.
@@ -27,6 +30,41 @@ MIN_DISTANCE_M = 1.0
 
 #: The reception models of ``broadcast.reception``.
 RECEPTIONS = ("disc", "sinr")
+
+#: The scenario keys of ``sinr`` reception, declared here (dotted key -> Param); the
+#: ``broadcast`` section takes each as a field (``shared``); ``disc`` refuses them off their
+#: defaults.
+SINR_PARAMS: dict[str, Param] = {
+    "broadcast.tx_power_dbm": Param(
+        number(-50.0, 60.0), 20.0, "dBm", "sinr: transmit power of the UAVs' broadcast radio (ours: 100 mW).", OURS
+    ),
+    "broadcast.noise_dbm": Param(
+        number(-200.0, 0.0),
+        -91.0,
+        "dBm",
+        "sinr: receiver noise (kTB over 20 MHz, -101 dBm, and the 10 dB noise figure behind 802.11-2020 17.3.10.2).",
+        OURS,
+    ),
+    "broadcast.sinr_threshold_db": Param(
+        number(-30.0, 60.0),
+        9.0,
+        "dB",
+        "sinr: lowest SINR at which a frame is received (802.11 OFDM 6 Mbit/s: its -82 dBm minimum "
+        "sensitivity, 17.3.10.2, over the -91 dBm noise).",
+        OURS,
+    ),
+    "broadcast.frequency_hz": Param(
+        number(1e6, 1e12), 2.437e9, "Hz", "sinr: carrier of the broadcast radio (ours: 2.4 GHz channel 6).", OURS
+    ),
+    "broadcast.cs_threshold_dbm": Param(
+        number(-200.0, 60.0),
+        -82.0,
+        "dBm",
+        "sinr: carrier sense senses a frame received at this power or more (802.11 OFDM preamble "
+        "detection, 802.11-2020 17.3.10.6).",
+        OURS,
+    ),
+}
 
 
 def free_space_loss_db(distance_m: np.ndarray | float, frequency_hz: float) -> np.ndarray | float:
