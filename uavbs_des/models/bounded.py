@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavbs_des.models import kernels
+from uavbs_des.models.free_space import power_from_d2
 
 #: Relative error bound on each far UAV's interpolated power, hence on the interference.
 EPS = 0.01
@@ -159,16 +160,7 @@ def best_sinr_bounded(ground_xy: np.ndarray, uav_xyz: np.ndarray, radio, p: Plan
     return best, best_g, int(exact)
 
 
-def _rx_np(gain: float, half: float, d2: np.ndarray) -> np.ndarray:
-    """gain d^-alpha from the squared slant distances ``d2`` (in place): gain / d^2 at alpha = 2, as
-    the kernel."""
-    if half == 1.0:
-        return np.divide(gain, d2, out=d2)
-    np.power(d2, -half, out=d2)
-    return np.multiply(gain, d2, out=d2)
-
-
-def _far_power(
+def _power_by_uav(
     ux: np.ndarray, uy: np.ndarray, h2: np.ndarray, x: np.ndarray, y: np.ndarray, gain: float, half: float
 ) -> np.ndarray:
     """The power (W) of the UAVs (ux, uy, h2) at the points (x, y), shape (UAVs, points), C
@@ -180,7 +172,7 @@ def _far_power(
     dy *= dy
     d2 += dy
     d2 += h2[:, None]
-    return _rx_np(gain, half, d2)
+    return power_from_d2(gain, half, d2)
 
 
 def _sequential_sum(terms: np.ndarray) -> np.ndarray:
@@ -234,7 +226,7 @@ def bounded_best_sinr_numpy(
         if len(far):
             cx = np.repeat(bx0 + steps, b + 1)
             cy = np.tile(by0 + steps, b + 1)
-            corners = _sequential_sum(_far_power(ux[far], uy[far], h2[far], cx, cy, gain, half))
+            corners = _sequential_sum(_power_by_uav(ux[far], uy[far], h2[far], cx, cy, gain, half))
         else:
             corners = np.zeros((b + 1) * (b + 1))
         x, y = sx[lo:hi], sy[lo:hi]
@@ -247,7 +239,7 @@ def bounded_best_sinr_numpy(
         c00, c01 = corners[ca * (b + 1) + cb], corners[ca * (b + 1) + cb + 1]
         c10, c11 = corners[(ca + 1) * (b + 1) + cb], corners[(ca + 1) * (b + 1) + cb + 1]
         i_far = (1.0 - tx) * ((1.0 - ty) * c00 + ty * c01) + tx * ((1.0 - ty) * c10 + ty * c11)
-        rx = _far_power(ux[near], uy[near], h2[near], x, y, gain, half)  # (near, devices)
+        rx = _power_by_uav(ux[near], uy[near], h2[near], x, y, gain, half)  # (near, devices)
         kk = rx.argmax(axis=0)  # the first of equal maxima, as the kernel's strict r > top
         top = rx[kk, np.arange(hi - lo)]
         total = _sequential_sum(rx)
@@ -259,7 +251,7 @@ def bounded_best_sinr_numpy(
         if len(far):
             unsure = np.flatnonzero((g_lo < threshold) & (threshold <= g_hi))
             if len(unsure):  # the bound cannot tell: the exact sum over every UAV
-                all_total = _sequential_sum(_far_power(ux, uy, h2, x[unsure], y[unsure], gain, half))
+                all_total = _sequential_sum(_power_by_uav(ux, uy, h2, x[unsure], y[unsure], gain, half))
                 g[unsure] = top[unsure] / (all_total - top[unsure] + noise)
                 exact += len(unsure)
         s_g[lo:hi] = g

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavbs_des.models import air_to_ground, bounded, kernels
+from uavbs_des.models.free_space import power_from_d2
 
 UNSERVED = -1
 
@@ -161,12 +162,7 @@ def _received_power_into(
         return _air_to_ground_into(d2, uav_xyz[:, 2], radio, los_u)
     d2 += h2[:, None] if by_uav else h2
     gain = radio.gain_w if radio.uav_power_w is None else _gains(radio)
-    half = radio.path_loss_exponent / 2.0
-    # d^-alpha = (d^2)^-(alpha/2); alpha = 2 (free space) is the common case and a division.
-    if half == 1.0:
-        return np.divide(gain, d2, out=d2)
-    np.power(d2, -half, out=d2)
-    return np.multiply(gain, d2, out=d2)
+    return power_from_d2(gain, radio.path_loss_exponent / 2.0, d2)
 
 
 def _gains(radio: RadioParams) -> np.ndarray:
@@ -260,8 +256,9 @@ class _Scratch(threading.local):
     """Work arrays of the association, kept between calls, one set per thread.
 
     A fresh (M, N) float64 temporary of 16 UAVs x 1,600 devices is larger than malloc's mmap
-    threshold, so each association mapped and unmapped its pages: 72k page faults and 0.5 s of
-    system time in a 16-UAV run (docs/PERFORMANCE.md). Reused arrays give the same bits.
+    threshold, so each association mapped and unmapped its pages: about 380,000 page faults and
+    0.8-1 s of system time in a `uavbs-des run scale/n16` (docs/PERFORMANCE.md, "Issue 40").
+    Reused arrays give the same bits.
     """
 
     def __init__(self) -> None:
@@ -417,9 +414,10 @@ def _best_of_few(
     radio: RadioParams,
     best: np.ndarray,
     best_g: np.ndarray,
-    scratch: _Scratch | None = None,
+    scratch: _Scratch,
 ) -> None:
-    """:func:`best_sinr` of a block for at most :data:`FEW_UAVS` UAVs, into ``best`` and ``best_g``.
+    """:func:`best_sinr` of a block for at most :data:`FEW_UAVS` UAVs, into ``best`` and ``best_g``
+    (``scratch``: the work arrays).
 
     The same numbers, bit for bit, on the transposed (N, M) array: one pass per UAV over
     contiguous rows instead of a reduction over rows of N entries, a third faster at the
@@ -430,11 +428,10 @@ def _best_of_few(
     rx = _received_power_into(gx, gy, uav_xyz, radio, by_uav=True, scratch=scratch)
     best[:] = 0
     m = len(gx)
-    strongest, total = (np.empty(m), np.empty(m)) if scratch is None else (
-        scratch.array("strongest", (m,)), scratch.array("total", (m,)))  # fmt: skip
+    strongest, total = scratch.array("strongest", (m,)), scratch.array("total", (m,))
     strongest[:] = rx[0]
     total[:] = rx[0]
-    above = np.empty(m, dtype=bool) if scratch is None else scratch.array("above", (m,), np.bool_)
+    above = scratch.array("above", (m,), np.bool_)
     for j in range(1, len(rx)):
         r = rx[j]
         np.greater(r, strongest, out=above)
