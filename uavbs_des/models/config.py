@@ -33,6 +33,7 @@ from uavbs_des.models.checks import (  # the checkers, also for extensions that 
     shown,
     text,
 )
+from uavbs_des.models.constants import POSITION_BITS
 from uavbs_des.models.event_types import cross_check, uav_slots
 from uavbs_des.models.generated import replace_block
 from uavbs_des.models.keys import declared_keys
@@ -343,7 +344,7 @@ def _check_frame_size(s: Scenario) -> None:
     mac = mac_class(v["broadcast.mac"])
     if mac.max_psdu_bits is None:
         return
-    position = bc.copy_bits - (bc.message_bits if bc.score_payload_bits is None else bc.score_payload_bits)
+    position = POSITION_BITS if bc.carries_position else 0  # what copy_bits adds to E
     frames = [("broadcast.message_bits", bc.copy_bits)]
     for i, ev in enumerate(v.get("events") or []):
         if ev.get("type") == "broadcast_settings" and ev.get("message_bits") is not None:
